@@ -1,0 +1,164 @@
+use crate::output::write_atomic;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use rewag_geo::{Enu, LatLon, SearchArea, TileGrid};
+use serde_json::json;
+use std::path::PathBuf;
+
+/// How the search area is given on the command line.
+#[derive(Args, Debug)]
+pub struct AreaArgs {
+    /// Centre of the area and origin of its ENU frame, "LAT,LON" in degrees.
+    #[arg(
+        long,
+        value_name = "LAT,LON",
+        allow_hyphen_values = true,
+        conflicts_with = "bbox"
+    )]
+    origin: Option<String>,
+    /// Area size east × north in metres, "WIDTH,HEIGHT" (with --origin).
+    #[arg(long, value_name = "W,H", default_value = "4000,4000")]
+    extent: String,
+    /// Or a bounding box "SOUTH,WEST,NORTH,EAST" in degrees.
+    #[arg(long, value_name = "S,W,N,E", allow_hyphen_values = true)]
+    bbox: Option<String>,
+    /// Tile side in metres (the paper: ~60 m).
+    #[arg(long, default_value_t = TileGrid::DEFAULT_TILE_SIDE)]
+    tile_side: f64,
+}
+
+fn numbers<const N: usize>(flag: &str, text: &str) -> Result<[f64; N]> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    if parts.len() != N {
+        bail!("--{flag} wants {N} comma-separated numbers, got {text:?}");
+    }
+    let mut out = [0.0; N];
+    for (k, p) in parts.iter().enumerate() {
+        out[k] = p
+            .parse()
+            .with_context(|| format!("--{flag}: value {} ({p:?}) is not a number", k + 1))?;
+    }
+    Ok(out)
+}
+
+fn latlon(flag: &str, text: &str) -> Result<LatLon> {
+    let [lat, lon] = numbers::<2>(flag, text)?;
+    LatLon::new(lat, lon).with_context(|| format!("--{flag} {text}"))
+}
+
+impl AreaArgs {
+    pub fn grid(&self) -> Result<TileGrid> {
+        let area = match (&self.origin, &self.bbox) {
+            (_, Some(b)) => {
+                let [s, w, n, e] = numbers::<4>("bbox", b)?;
+                SearchArea::from_bbox(s, w, n, e).context("--bbox")?
+            }
+            (Some(o), None) => {
+                let [w, h] = numbers::<2>("extent", &self.extent)?;
+                SearchArea::around(latlon("origin", o)?, w, h).context("--extent")?
+            }
+            (None, None) => {
+                bail!("give the search area with --origin LAT,LON [--extent W,H] or --bbox S,W,N,E")
+            }
+        };
+        TileGrid::new(area, self.tile_side).context("--tile-side")
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct GridArgs {
+    #[command(flatten)]
+    area: AreaArgs,
+    /// Write every tile as a GeoJSON polygon with its column, row and index.
+    #[arg(long, value_name = "FILE")]
+    geojson: Option<PathBuf>,
+}
+
+pub fn run(args: GridArgs) -> Result<()> {
+    let grid = args.area.grid()?;
+    let (sw, ne) = grid.bounds();
+    let f = grid.frame();
+    let corner = |p: Enu| f.to_latlon(p);
+    println!("origin      {:.7}, {:.7}", f.origin().lat, f.origin().lon);
+    println!("tile side   {} m", grid.tile_side());
+    println!(
+        "tiles       {} × {} = {}",
+        grid.cols(),
+        grid.rows(),
+        grid.len()
+    );
+    println!(
+        "extent      {:.1} m × {:.1} m ({:.2} km²)",
+        ne.x - sw.x,
+        ne.y - sw.y,
+        (ne.x - sw.x) * (ne.y - sw.y) / 1e6
+    );
+    let (a, b) = (corner(Enu::new(sw.x, ne.y)), corner(Enu::new(ne.x, sw.y)));
+    println!("north-west  {:.7}, {:.7}", a.lat, a.lon);
+    println!("south-east  {:.7}, {:.7}", b.lat, b.lon);
+    if let Some(path) = args.geojson {
+        let t = grid.tile_side() / 2.0;
+        let features: Vec<_> = grid
+            .tiles()
+            .map(|tile| {
+                let c = grid.centre(tile);
+                let ring: Vec<_> = [(-t, t), (t, t), (t, -t), (-t, -t), (-t, t)]
+                    .iter()
+                    .map(|(dx, dy)| {
+                        let p = corner(Enu::new(c.x + dx, c.y + dy));
+                        [p.lon, p.lat]
+                    })
+                    .collect();
+                json!({
+                    "type": "Feature",
+                    "properties": {"col": tile.col, "row": tile.row, "index": grid.index(tile)},
+                    "geometry": {"type": "Polygon", "coordinates": [ring]},
+                })
+            })
+            .collect();
+        let doc = json!({"type": "FeatureCollection", "features": features});
+        write_atomic(&path, serde_json::to_string(&doc)?.as_bytes())?;
+        println!("wrote       {}", path.display());
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct LocateArgs {
+    #[command(flatten)]
+    area: AreaArgs,
+    /// The point to locate, "LAT,LON".
+    #[arg(long, value_name = "LAT,LON", allow_hyphen_values = true)]
+    point: String,
+}
+
+pub fn locate(args: LocateArgs) -> Result<()> {
+    let grid = args.area.grid()?;
+    let p = latlon("point", &args.point)?;
+    let enu = grid.frame().to_enu(p);
+    println!("enu         {:.3} m east, {:.3} m north", enu.x, enu.y);
+    match grid.locate(enu) {
+        Some(loc) => {
+            let c = grid.centre_latlon(loc.tile);
+            println!(
+                "tile        col {}, row {} (index {})",
+                loc.tile.col,
+                loc.tile.row,
+                grid.index(loc.tile).unwrap_or(0)
+            );
+            println!(
+                "offset      dx {:+.4}, dy {:+.4} (tile sides)",
+                loc.offset.dx, loc.offset.dy
+            );
+            println!("tile centre {:.7}, {:.7}", c.lat, c.lon);
+            Ok(())
+        }
+        None => bail!(
+            "{}, {} is outside the grid ({} × {} tiles)",
+            p.lat,
+            p.lon,
+            grid.cols(),
+            grid.rows()
+        ),
+    }
+}

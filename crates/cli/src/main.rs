@@ -1,0 +1,42 @@
+//! The `rewag` command line: parses arguments and calls the library crates.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+mod bench;
+mod grid;
+mod output;
+
+/// rewag — localize a vehicle without GPS by matching limited-FOV camera
+/// frames against satellite imagery, fused over time by a particle filter
+/// (ReWAG / ReWAG*).
+///
+/// Conventions: latitude/longitude are WGS84 degrees; positions inside are
+/// metres east/north of the search area's origin; headings are degrees
+/// clockwise from north.
+#[derive(Parser)]
+#[command(name = "rewag", version, about, long_about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Cut a search area into square tiles and describe the grid (optionally
+    /// as GeoJSON, to check it over a map).
+    Grid(grid::GridArgs),
+    /// Find the tile and in-tile offset of a latitude/longitude.
+    Locate(grid::LocateArgs),
+    /// Measure whole pipelines: medians, and ratios against a reference run
+    /// in the same process.
+    Bench(bench::BenchArgs),
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().command {
+        Command::Grid(a) => grid::run(a),
+        Command::Locate(a) => grid::locate(a),
+        Command::Bench(a) => bench::run(a),
+    }
+}

@@ -1,0 +1,297 @@
+use crate::measurement::MeasurementModel;
+use crate::metrics::{Estimate, StepMetrics};
+use crate::motion::MotionModel;
+use crate::resample::ResamplePolicy;
+use crate::{weights, Initialization, Particles};
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
+use rewag_geo::Enu;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Everything the filter needs besides its prior; the paper's values are
+/// the defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FilterConfig {
+    /// Number of particles (paper: 30,000).
+    pub particles: usize,
+    /// Give each particle its own heading (radians), starting at this value;
+    /// `None` when the compass heading is shared by all particles.
+    pub initial_heading: Option<f64>,
+    pub motion: MotionModel,
+    pub resampling: ResamplePolicy,
+    /// Fraction of the particles re-seeded from the recovery source when the
+    /// filter must recover.
+    pub recovery_fraction: f64,
+    /// An ESS below this after an update counts as a collapse (all weight on
+    /// about one particle) and triggers recovery.
+    pub collapse_ess: f64,
+    pub seed: u64,
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        Self {
+            particles: 30_000,
+            initial_heading: None,
+            motion: MotionModel::default(),
+            resampling: ResamplePolicy::default(),
+            recovery_fraction: 0.1,
+            collapse_ess: 1.5,
+            seed: 0,
+        }
+    }
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum FilterError {
+    #[error("the filter needs at least one particle")]
+    NoParticles,
+    #[error("invalid prior: {0}")]
+    Prior(String),
+    #[error("invalid filter setting `{field}`: {why}")]
+    Config { field: &'static str, why: String },
+}
+
+/// Why the filter had to recover.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecoveryReason {
+    /// Every particle got zero likelihood (−∞, NaN or +∞): the measurement
+    /// was discarded.
+    NoPlausibleParticle,
+    /// The weights collapsed onto about one particle.
+    Collapsed,
+}
+
+/// A recovery that happened during an update.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Recovery {
+    pub reason: RecoveryReason,
+    /// Particles re-seeded from the recovery source.
+    pub reseeded: usize,
+}
+
+/// What an update did.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct UpdateReport {
+    /// ESS after weighting, before resampling.
+    pub ess: f64,
+    pub resampled: bool,
+    /// Particles whose log-likelihood was NaN or +∞ (treated as zero weight).
+    pub invalid: usize,
+    pub recovery: Option<Recovery>,
+}
+
+/// Reused buffers, so a step allocates nothing once warmed up.
+#[derive(Debug, Default, Clone)]
+struct Scratch {
+    log_likelihood: Vec<f64>,
+    weights: Vec<f64>,
+    ancestors: Vec<u32>,
+    resampled: Particles,
+}
+
+/// A bootstrap particle filter over ENU positions (`DESIGN.md` §4).
+#[derive(Debug, Clone)]
+pub struct ParticleFilter {
+    config: FilterConfig,
+    recovery_source: Initialization,
+    particles: Particles,
+    rng: Pcg64Mcg,
+    step: u64,
+    last_ess: f64,
+    scratch: Scratch,
+}
+
+impl ParticleFilter {
+    /// Draws the initial particles from `prior`, which is also the source
+    /// recovery re-seeds from (see [`ParticleFilter::with_recovery_source`]).
+    pub fn new(config: FilterConfig, prior: Initialization) -> Result<Self, FilterError> {
+        if config.particles == 0 {
+            return Err(FilterError::NoParticles);
+        }
+        if !(0.0..=1.0).contains(&config.recovery_fraction) {
+            return Err(FilterError::Config {
+                field: "recovery_fraction",
+                why: format!("{} is not in [0, 1]", config.recovery_fraction),
+            });
+        }
+        if let Some(beta) = config.resampling.ess_threshold {
+            if !(0.0..=1.0).contains(&beta) {
+                return Err(FilterError::Config {
+                    field: "resampling.ess_threshold",
+                    why: format!("{beta} is not in [0, 1]"),
+                });
+            }
+        }
+        prior.validate().map_err(FilterError::Prior)?;
+        let mut rng = Pcg64Mcg::seed_from_u64(config.seed);
+        let particles = prior.sample(config.particles, config.initial_heading, &mut rng);
+        let n = particles.len() as f64;
+        Ok(Self {
+            config,
+            recovery_source: prior,
+            particles,
+            rng,
+            step: 0,
+            last_ess: n,
+            scratch: Scratch::default(),
+        })
+    }
+
+    /// Re-seed from `source` (e.g. uniform over the database area) instead of
+    /// the prior when recovering.
+    pub fn with_recovery_source(mut self, source: Initialization) -> Result<Self, FilterError> {
+        source.validate().map_err(FilterError::Prior)?;
+        self.recovery_source = source;
+        Ok(self)
+    }
+
+    pub fn config(&self) -> &FilterConfig {
+        &self.config
+    }
+
+    pub fn particles(&self) -> &Particles {
+        &self.particles
+    }
+
+    /// Direct access for callers that manage the cloud themselves; the
+    /// weights must stay normalized.
+    pub fn particles_mut(&mut self) -> &mut Particles {
+        &mut self.particles
+    }
+
+    /// Motion update with odometry `delta` (ENU metres) and, for particles
+    /// with their own heading, a heading change in radians.
+    pub fn predict(&mut self, delta: Enu, heading_change: f64) {
+        self.step += 1;
+        let seed = self.config.seed;
+        self.config
+            .motion
+            .apply(&mut self.particles, delta, heading_change, seed, self.step);
+    }
+
+    /// Measurement update: weight by the model's log-likelihoods, recover if
+    /// needed, and resample as the policy says.
+    pub fn update(&mut self, model: &mut dyn MeasurementModel) -> UpdateReport {
+        self.step += 1;
+        let n = self.particles.len();
+        let ll = &mut self.scratch.log_likelihood;
+        ll.clear();
+        ll.resize(n, 0.0);
+        model.log_likelihoods(&self.particles, ll);
+
+        // New log weights, computed beside the old ones so that a useless
+        // measurement can be thrown away.
+        let mut invalid = 0;
+        for (l, &w) in ll.iter_mut().zip(&self.particles.log_weight) {
+            if l.is_nan() || *l == f64::INFINITY {
+                invalid += 1;
+                *l = f64::NEG_INFINITY;
+            } else {
+                *l += w;
+            }
+        }
+        let mut recovery = None;
+        if weights::normalize(ll).is_some() {
+            std::mem::swap(ll, &mut self.particles.log_weight);
+        } else {
+            recovery = Some(RecoveryReason::NoPlausibleParticle);
+        }
+        let ess = weights::ess(&self.particles.log_weight);
+        self.last_ess = ess;
+        if recovery.is_none() && ess < self.config.collapse_ess && n > 1 {
+            recovery = Some(RecoveryReason::Collapsed);
+        }
+
+        let resampled = recovery.is_some() || self.config.resampling.should_resample(ess, n);
+        if resampled {
+            self.resample();
+        }
+        let recovery = recovery.map(|reason| Recovery {
+            reason,
+            reseeded: self.reseed(),
+        });
+        UpdateReport {
+            ess,
+            resampled,
+            invalid,
+            recovery,
+        }
+    }
+
+    /// Resamples with the configured scheme and equalizes the weights.
+    fn resample(&mut self) {
+        let s = &mut self.scratch;
+        self.particles.weights_into(&mut s.weights);
+        self.config.resampling.scheme.resampler().resample(
+            &s.weights,
+            &mut self.rng,
+            &mut s.ancestors,
+        );
+        let p = &self.particles;
+        let out = &mut s.resampled;
+        let gather = |src: &[f64], dst: &mut Vec<f64>| {
+            dst.clear();
+            dst.extend(s.ancestors.iter().map(|&a| src[a as usize]));
+        };
+        gather(&p.x, &mut out.x);
+        gather(&p.y, &mut out.y);
+        match &p.heading {
+            Some(h) => gather(h, out.heading.get_or_insert_with(Vec::new)),
+            None => out.heading = None,
+        }
+        out.log_weight.clear();
+        out.log_weight.resize(p.len(), 0.0);
+        std::mem::swap(&mut self.particles, out);
+        self.particles.equalize();
+    }
+
+    /// Replaces evenly spaced particles with draws from the recovery source,
+    /// gives them weight 1/N and renormalizes. Returns how many.
+    fn reseed(&mut self) -> usize {
+        let n = self.particles.len();
+        let m = ((self.config.recovery_fraction * n as f64).ceil() as usize).min(n);
+        if m == 0 {
+            return 0;
+        }
+        let lw = -(n as f64).ln();
+        for k in 0..m {
+            let i = k * n / m;
+            let p = self.recovery_source.draw(&mut self.rng, k);
+            self.particles.x[i] = p.x;
+            self.particles.y[i] = p.y;
+            self.particles.log_weight[i] = lw;
+        }
+        if weights::normalize(&mut self.particles.log_weight).is_none() {
+            self.particles.equalize();
+        }
+        self.last_ess = weights::ess(&self.particles.log_weight);
+        m
+    }
+
+    /// Weighted mean, spread and the latest ESS.
+    pub fn estimate(&self) -> Estimate {
+        let p = &self.particles;
+        let mean = weights::mean(&p.x, &p.y, &p.log_weight);
+        Estimate {
+            mean,
+            spread: weights::rms_distance(&p.x, &p.y, &p.log_weight, mean),
+            ess: self.last_ess,
+        }
+    }
+
+    /// The estimate scored against the true position.
+    pub fn metrics(&self, truth: Enu) -> StepMetrics {
+        let estimate = self.estimate();
+        let p = &self.particles;
+        StepMetrics {
+            estimate,
+            truth,
+            error: estimate.mean.distance(truth),
+            particle_rmse: weights::rms_distance(&p.x, &p.y, &p.log_weight, truth),
+        }
+    }
+}

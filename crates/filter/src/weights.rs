@@ -1,0 +1,138 @@
+//! Log-space weight arithmetic and weighted moments, as free functions.
+//!
+//! Sums over large clouds are taken in fixed blocks and the block partials
+//! added in order, so results do not depend on the number of threads.
+
+use crate::motion::BLOCK;
+use rayon::prelude::*;
+use rewag_geo::Enu;
+
+/// Below this many particles the work is done on one thread.
+const PARALLEL_MIN: usize = 65_536;
+
+/// Σ f(i) over 0..n, in fixed blocks, deterministic for any thread count.
+pub(crate) fn block_sum(n: usize, f: impl Fn(std::ops::Range<usize>) -> f64 + Sync) -> f64 {
+    let blocks = n.div_ceil(BLOCK);
+    let range = |b: usize| b * BLOCK..((b + 1) * BLOCK).min(n);
+    if n < PARALLEL_MIN {
+        (0..blocks).map(|b| f(range(b))).sum()
+    } else {
+        let partials: Vec<f64> = (0..blocks).into_par_iter().map(|b| f(range(b))).collect();
+        partials.iter().sum()
+    }
+}
+
+/// Largest value, ignoring NaN; −∞ for an empty slice.
+pub fn max(values: &[f64]) -> f64 {
+    values
+        .iter()
+        .fold(f64::NEG_INFINITY, |m, &v| if v > m { v } else { m })
+}
+
+/// log Σ exp(vᵢ), stable for any dynamic range; −∞ when every value is −∞
+/// (or the slice is empty). Inputs must not be NaN or +∞.
+pub fn log_sum_exp(values: &[f64]) -> f64 {
+    let m = max(values);
+    if m == f64::NEG_INFINITY {
+        return m;
+    }
+    let s = block_sum(values.len(), |r| {
+        values[r].iter().map(|&v| (v - m).exp()).sum()
+    });
+    m + s.ln()
+}
+
+/// Normalizes log weights in place so that Σ exp = 1; returns the
+/// log-normalizer, or `None` (leaving the input as it was) when every weight
+/// is zero.
+pub fn normalize(log_weights: &mut [f64]) -> Option<f64> {
+    let lse = log_sum_exp(log_weights);
+    if !lse.is_finite() {
+        return None;
+    }
+    if log_weights.len() >= PARALLEL_MIN {
+        log_weights.par_iter_mut().for_each(|w| *w -= lse);
+    } else {
+        log_weights.iter_mut().for_each(|w| *w -= lse);
+    }
+    Some(lse)
+}
+
+/// Effective sample size 1/Σwᵢ² of normalized log weights.
+pub fn ess(log_weights: &[f64]) -> f64 {
+    let s = block_sum(log_weights.len(), |r| {
+        log_weights[r].iter().map(|&lw| (2.0 * lw).exp()).sum()
+    });
+    1.0 / s
+}
+
+/// Weighted mean position.
+pub fn mean(x: &[f64], y: &[f64], log_weights: &[f64]) -> Enu {
+    let n = x.len();
+    let mx = block_sum(n, |r| r.map(|i| log_weights[i].exp() * x[i]).sum());
+    let my = block_sum(n, |r| r.map(|i| log_weights[i].exp() * y[i]).sum());
+    Enu::new(mx, my)
+}
+
+/// Weighted RMS distance of the particles from `centre`, metres.
+pub fn rms_distance(x: &[f64], y: &[f64], log_weights: &[f64], centre: Enu) -> f64 {
+    let s = block_sum(x.len(), |r| {
+        r.map(|i| {
+            let (dx, dy) = (x[i] - centre.x, y[i] - centre.y);
+            log_weights[i].exp() * (dx * dx + dy * dy)
+        })
+        .sum()
+    });
+    s.max(0.0).sqrt()
+}
+
+/// Weighted covariance [[xx, xy], [xy, yy]] about the weighted mean.
+pub fn covariance(x: &[f64], y: &[f64], log_weights: &[f64]) -> [[f64; 2]; 2] {
+    let m = mean(x, y, log_weights);
+    let n = x.len();
+    let term = |f: &(dyn Fn(f64, f64) -> f64 + Sync)| {
+        block_sum(n, |r| {
+            r.map(|i| log_weights[i].exp() * f(x[i] - m.x, y[i] - m.y))
+                .sum()
+        })
+    };
+    let xx = term(&|a, _| a * a);
+    let xy = term(&|a, b| a * b);
+    let yy = term(&|_, b| b * b);
+    [[xx, xy], [xy, yy]]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_sum_exp_survives_any_range() {
+        assert_eq!(log_sum_exp(&[]), f64::NEG_INFINITY);
+        assert_eq!(log_sum_exp(&[f64::NEG_INFINITY; 3]), f64::NEG_INFINITY);
+        let v = log_sum_exp(&[-1e308, 0.0, -1e308]);
+        assert_eq!(v, 0.0);
+        let v = log_sum_exp(&[1000.0, 1000.0]);
+        assert!((v - (1000.0 + 2f64.ln())).abs() < 1e-12);
+    }
+
+    #[test]
+    fn normalize_and_ess() {
+        let mut lw = vec![0.0, 0.0, f64::NEG_INFINITY, 0.0];
+        normalize(&mut lw).unwrap();
+        assert!((ess(&lw) - 3.0).abs() < 1e-12);
+        let mut dead = vec![f64::NEG_INFINITY; 4];
+        assert_eq!(normalize(&mut dead), None);
+        assert!(dead.iter().all(|w| *w == f64::NEG_INFINITY));
+    }
+
+    #[test]
+    fn block_sum_is_the_same_serial_and_parallel() {
+        let n = 3 * PARALLEL_MIN + 17;
+        let v: Vec<f64> = (0..n).map(|i| ((i * 7919) % 1000) as f64 * 1e-3).collect();
+        let serial: f64 = (0..n.div_ceil(BLOCK))
+            .map(|b| v[b * BLOCK..((b + 1) * BLOCK).min(n)].iter().sum::<f64>())
+            .sum();
+        assert_eq!(block_sum(n, |r| v[r].iter().sum()), serial);
+    }
+}

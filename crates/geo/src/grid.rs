@@ -1,0 +1,479 @@
+//! The search area and its tile grid (`DESIGN.md` §2).
+//!
+//! Tiles are square, axis-aligned in ENU and do not overlap. Columns count
+//! east from the area's west edge and rows count south from its north edge,
+//! as in a north-up satellite image, so tile (0, 0) is the north-west one.
+//! A tile owns its west and north edges: `x ∈ [west, east)`,
+//! `y ∈ (south, north]`, so every point of the grid lies in exactly one tile.
+
+use crate::{Enu, GeoError, LatLon, LocalFrame};
+use serde::{Deserialize, Serialize};
+
+/// A rectangle in the ENU frame of its origin: the region to localize in.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SearchArea {
+    frame: LocalFrame,
+    /// South-west corner in ENU metres.
+    min: Enu,
+    width: f64,
+    height: f64,
+}
+
+fn positive(what: &'static str, value: f64) -> Result<f64, GeoError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(GeoError::Length { what, value })
+    }
+}
+
+impl SearchArea {
+    /// An area `width` (east) by `height` (north) metres centred on `origin`,
+    /// which is also the origin of its ENU frame.
+    pub fn around(origin: LatLon, width: f64, height: f64) -> Result<Self, GeoError> {
+        let width = positive("area width", width)?;
+        let height = positive("area height", height)?;
+        Ok(Self {
+            frame: LocalFrame::new(origin),
+            min: Enu::new(-width / 2.0, -height / 2.0),
+            width,
+            height,
+        })
+    }
+
+    /// The smallest ENU rectangle holding a latitude/longitude box; the ENU
+    /// origin is the box's centre. (A lat/lon box is not quite a rectangle in
+    /// ENU; its corners and edge midpoints are all inside the result.)
+    pub fn from_bbox(south: f64, west: f64, north: f64, east: f64) -> Result<Self, GeoError> {
+        let bad = GeoError::BoundingBox {
+            south,
+            west,
+            north,
+            east,
+        };
+        let (sw, ne) = (LatLon::new(south, west)?, LatLon::new(north, east)?);
+        // The comparisons are written so that a NaN fails them.
+        if !(sw.lat < ne.lat && sw.lon < ne.lon) {
+            return Err(bad);
+        }
+        let centre = LatLon::new((south + north) / 2.0, (west + east) / 2.0)?;
+        let frame = LocalFrame::new(centre);
+        let (mut lo, mut hi) = (Enu::new(f64::MAX, f64::MAX), Enu::new(f64::MIN, f64::MIN));
+        for lat in [south, centre.lat, north] {
+            for lon in [west, centre.lon, east] {
+                let p = frame.to_enu(LatLon { lat, lon });
+                lo = Enu::new(lo.x.min(p.x), lo.y.min(p.y));
+                hi = Enu::new(hi.x.max(p.x), hi.y.max(p.y));
+            }
+        }
+        Ok(Self {
+            frame,
+            min: lo,
+            width: hi.x - lo.x,
+            height: hi.y - lo.y,
+        })
+    }
+
+    /// An area given directly in an ENU frame: south-west corner and size.
+    pub fn in_frame(
+        frame: LocalFrame,
+        min: Enu,
+        width: f64,
+        height: f64,
+    ) -> Result<Self, GeoError> {
+        if !(min.x.is_finite() && min.y.is_finite()) {
+            return Err(GeoError::Length {
+                what: "area corner",
+                value: if min.x.is_finite() { min.y } else { min.x },
+            });
+        }
+        Ok(Self {
+            frame,
+            min,
+            width: positive("area width", width)?,
+            height: positive("area height", height)?,
+        })
+    }
+
+    pub fn frame(&self) -> &LocalFrame {
+        &self.frame
+    }
+    /// South-west corner.
+    pub fn min(&self) -> Enu {
+        self.min
+    }
+    /// North-east corner.
+    pub fn max(&self) -> Enu {
+        Enu::new(self.min.x + self.width, self.min.y + self.height)
+    }
+    pub fn width(&self) -> f64 {
+        self.width
+    }
+    pub fn height(&self) -> f64 {
+        self.height
+    }
+    pub fn centre(&self) -> Enu {
+        Enu::new(
+            self.min.x + self.width / 2.0,
+            self.min.y + self.height / 2.0,
+        )
+    }
+    /// Whether `p` is inside (edges included).
+    pub fn contains(&self, p: Enu) -> bool {
+        let max = self.max();
+        (self.min.x..=max.x).contains(&p.x) && (self.min.y..=max.y).contains(&p.y)
+    }
+}
+
+/// A tile by column (east from the west edge) and row (south from the north edge).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct TileId {
+    pub col: u32,
+    pub row: u32,
+}
+
+/// Normalized in-tile offset δ = (p − centre)/T, each component in [−½, ½];
+/// `dx` points east and `dy` north.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Offset {
+    pub dx: f64,
+    pub dy: f64,
+}
+
+/// Where a position falls: its tile and its offset in that tile.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TileLocation {
+    pub tile: TileId,
+    pub offset: Offset,
+}
+
+/// The square tiles covering a search area.
+///
+/// The grid starts at the area's north-west corner and has as many whole
+/// tiles as are needed to cover it, so it may reach up to one tile past the
+/// area's east and south edges; [`TileGrid::contains`] is the grid's extent.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TileGrid {
+    area: SearchArea,
+    tile_side: f64,
+    cols: u32,
+    rows: u32,
+}
+
+/// The most tiles a grid may hold (so that a tile index fits in `u32`).
+pub const MAX_TILES: u64 = 1 << 31;
+
+impl TileGrid {
+    /// The paper's tile side, metres.
+    pub const DEFAULT_TILE_SIDE: f64 = 60.0;
+
+    pub fn new(area: SearchArea, tile_side: f64) -> Result<Self, GeoError> {
+        let t = positive("tile side", tile_side)?;
+        // A hair of tolerance so that 1200 m / 60 m is 20 tiles, not 21.
+        let count = |len: f64| ((len / t) - 1e-9).ceil().max(1.0) as u64;
+        let (cols, rows) = (count(area.width), count(area.height));
+        if cols.saturating_mul(rows) > MAX_TILES {
+            return Err(GeoError::GridTooLarge {
+                cols,
+                rows,
+                max: MAX_TILES,
+            });
+        }
+        Ok(Self {
+            area,
+            tile_side: t,
+            cols: cols as u32,
+            rows: rows as u32,
+        })
+    }
+
+    pub fn area(&self) -> &SearchArea {
+        &self.area
+    }
+    pub fn frame(&self) -> &LocalFrame {
+        self.area.frame()
+    }
+    pub fn tile_side(&self) -> f64 {
+        self.tile_side
+    }
+    pub fn cols(&self) -> u32 {
+        self.cols
+    }
+    pub fn rows(&self) -> u32 {
+        self.rows
+    }
+    pub fn len(&self) -> usize {
+        self.cols as usize * self.rows as usize
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// West edge and north edge of the grid.
+    fn north_west(&self) -> Enu {
+        Enu::new(self.area.min.x, self.area.max().y)
+    }
+
+    /// South-west and north-east corners of the whole grid.
+    pub fn bounds(&self) -> (Enu, Enu) {
+        let nw = self.north_west();
+        let t = self.tile_side;
+        (
+            Enu::new(nw.x, nw.y - f64::from(self.rows) * t),
+            Enu::new(nw.x + f64::from(self.cols) * t, nw.y),
+        )
+    }
+
+    /// Whether `p` lies in some tile of the grid.
+    pub fn contains(&self, p: Enu) -> bool {
+        self.tile_of(p).is_some()
+    }
+
+    /// The tile containing `p`, or `None` outside the grid.
+    pub fn tile_of(&self, p: Enu) -> Option<TileId> {
+        let nw = self.north_west();
+        let c = ((p.x - nw.x) / self.tile_side).floor();
+        let r = ((nw.y - p.y) / self.tile_side).floor();
+        // Written so that NaN coordinates are rejected.
+        if c >= 0.0 && r >= 0.0 && c < f64::from(self.cols) && r < f64::from(self.rows) {
+            Some(TileId {
+                col: c as u32,
+                row: r as u32,
+            })
+        } else {
+            None
+        }
+    }
+
+    /// Tile and normalized offset of `p`, or `None` outside the grid.
+    pub fn locate(&self, p: Enu) -> Option<TileLocation> {
+        let tile = self.tile_of(p)?;
+        let c = self.centre(tile);
+        let t = self.tile_side;
+        let offset = Offset {
+            dx: ((p.x - c.x) / t).clamp(-0.5, 0.5),
+            dy: ((p.y - c.y) / t).clamp(-0.5, 0.5),
+        };
+        Some(TileLocation { tile, offset })
+    }
+
+    /// Centre of a tile in ENU (the tile need not be inside the grid).
+    pub fn centre(&self, tile: TileId) -> Enu {
+        let nw = self.north_west();
+        let t = self.tile_side;
+        Enu::new(
+            nw.x + (f64::from(tile.col) + 0.5) * t,
+            nw.y - (f64::from(tile.row) + 0.5) * t,
+        )
+    }
+
+    /// Centre of a tile as latitude/longitude.
+    pub fn centre_latlon(&self, tile: TileId) -> LatLon {
+        self.frame().to_latlon(self.centre(tile))
+    }
+
+    /// The position at offset δ in a tile: centre + δ·T.
+    pub fn position(&self, tile: TileId, offset: Offset) -> Enu {
+        let c = self.centre(tile);
+        Enu::new(
+            c.x + offset.dx * self.tile_side,
+            c.y + offset.dy * self.tile_side,
+        )
+    }
+
+    /// Whether a tile id names a tile of this grid.
+    pub fn has(&self, tile: TileId) -> bool {
+        tile.col < self.cols && tile.row < self.rows
+    }
+
+    /// Row-major index of a tile (`row · cols + col`), or `None` if it is not in the grid.
+    pub fn index(&self, tile: TileId) -> Option<usize> {
+        self.has(tile)
+            .then(|| tile.row as usize * self.cols as usize + tile.col as usize)
+    }
+
+    /// The tile at a row-major index.
+    pub fn tile(&self, index: usize) -> Option<TileId> {
+        (index < self.len()).then(|| TileId {
+            col: (index % self.cols as usize) as u32,
+            row: (index / self.cols as usize) as u32,
+        })
+    }
+
+    /// Every tile, row by row from the north-west.
+    pub fn tiles(&self) -> impl ExactSizeIterator<Item = TileId> + '_ {
+        (0..self.len()).map(|i| self.tile(i).expect("index below len"))
+    }
+
+    /// The up to eight tiles around `tile` that are in the grid.
+    pub fn neighbours(&self, tile: TileId) -> impl Iterator<Item = TileId> + '_ {
+        let (c, r) = (i64::from(tile.col), i64::from(tile.row));
+        (-1i64..=1)
+            .flat_map(move |dr| (-1i64..=1).map(move |dc| (c + dc, r + dr)))
+            .filter(move |&(nc, nr)| (nc, nr) != (c, r))
+            .filter(move |&(nc, nr)| {
+                nc >= 0 && nr >= 0 && nc < i64::from(self.cols) && nr < i64::from(self.rows)
+            })
+            .map(|(nc, nr)| TileId {
+                col: nc as u32,
+                row: nr as u32,
+            })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn grid(w: f64, h: f64, t: f64) -> TileGrid {
+        let origin = LatLon::new(42.36, -71.06).unwrap();
+        TileGrid::new(SearchArea::around(origin, w, h).unwrap(), t).unwrap()
+    }
+
+    #[test]
+    fn corner_tiles_and_edges() {
+        let g = grid(600.0, 300.0, 60.0);
+        assert_eq!((g.cols(), g.rows(), g.len()), (10, 5, 50));
+        // North-west corner belongs to tile (0, 0) with offset (−½, +½).
+        let loc = g.locate(Enu::new(-300.0, 150.0)).unwrap();
+        assert_eq!(loc.tile, TileId { col: 0, row: 0 });
+        assert_eq!((loc.offset.dx, loc.offset.dy), (-0.5, 0.5));
+        // The east and south edges belong to no tile: half-open on those sides.
+        assert!(g.locate(Enu::new(300.0, 0.0)).is_none());
+        assert!(g.locate(Enu::new(0.0, -150.0)).is_none());
+        assert!(g.locate(Enu::new(f64::NAN, 0.0)).is_none());
+        // A partial last tile is still a whole tile.
+        let g = grid(610.0, 300.0, 60.0);
+        assert_eq!(g.cols(), 11);
+        assert!(g.contains(Enu::new(340.0, 0.0)));
+    }
+
+    #[test]
+    fn neighbours_stay_in_the_grid() {
+        let g = grid(180.0, 180.0, 60.0);
+        let corner: Vec<_> = g.neighbours(TileId { col: 0, row: 0 }).collect();
+        assert_eq!(corner.len(), 3);
+        assert_eq!(g.neighbours(TileId { col: 1, row: 1 }).count(), 8);
+        assert!(g.neighbours(TileId { col: 2, row: 1 }).all(|t| g.has(t)));
+    }
+
+    #[test]
+    fn bad_sizes_are_rejected() {
+        let o = LatLon::new(0.0, 0.0).unwrap();
+        assert!(SearchArea::around(o, -1.0, 10.0).is_err());
+        assert!(SearchArea::around(o, 10.0, f64::INFINITY).is_err());
+        let a = SearchArea::around(o, 10.0, 10.0).unwrap();
+        assert!(TileGrid::new(a, 0.0).is_err());
+        let huge = SearchArea::around(o, 1e9, 1e9).unwrap();
+        assert!(matches!(
+            TileGrid::new(huge, 1.0),
+            Err(GeoError::GridTooLarge { .. })
+        ));
+        assert!(SearchArea::from_bbox(42.0, -71.0, 41.0, -70.0).is_err());
+    }
+
+    #[test]
+    fn bbox_area_contains_its_corners() {
+        let a = SearchArea::from_bbox(41.80, -87.70, 41.90, -87.60).unwrap();
+        for (lat, lon) in [
+            (41.80, -87.70),
+            (41.90, -87.60),
+            (41.80, -87.60),
+            (41.9, -87.7),
+        ] {
+            let p = a.frame().to_enu(LatLon::new(lat, lon).unwrap());
+            assert!(a.contains(p), "{lat},{lon} -> {p:?}");
+        }
+        assert!((a.width() - 8300.0).abs() < 100.0, "{}", a.width());
+        assert!((a.height() - 11120.0).abs() < 30.0, "{}", a.height());
+    }
+
+    #[test]
+    fn tile_centres_round_trip_through_latlon() {
+        let g = grid(6000.0, 6000.0, 60.0);
+        for tile in [TileId { col: 0, row: 0 }, TileId { col: 99, row: 42 }] {
+            let ll = g.centre_latlon(tile);
+            let back = g.frame().to_enu(ll);
+            assert!(back.distance(g.centre(tile)) < 1e-6);
+            assert_eq!(g.tile_of(back), Some(tile));
+        }
+    }
+
+    fn arb_grid() -> impl Strategy<Value = TileGrid> {
+        (
+            -70.0..70.0f64,
+            -179.0..179.0f64,
+            10.0..20_000.0f64,
+            10.0..20_000.0f64,
+            5.0..500.0f64,
+        )
+            .prop_filter_map("grid too large", |(lat, lon, w, h, t)| {
+                let area = SearchArea::around(LatLon::new(lat, lon).ok()?, w, h).ok()?;
+                TileGrid::new(area, t).ok().filter(|g| g.len() < 10_000_000)
+            })
+    }
+
+    proptest! {
+        #[test]
+        fn position_tile_offset_round_trips(g in arb_grid(), u in 0.0..1.0f64, v in 0.0..1.0f64) {
+            let (lo, hi) = g.bounds();
+            let p = Enu::new(lo.x + u * (hi.x - lo.x), hi.y - v * (hi.y - lo.y));
+            let loc = g.locate(p);
+            prop_assert!(loc.is_some(), "{p:?} in {lo:?}..{hi:?}");
+            let loc = loc.unwrap();
+            prop_assert!((-0.5..=0.5).contains(&loc.offset.dx));
+            prop_assert!((-0.5..=0.5).contains(&loc.offset.dy));
+            let back = g.position(loc.tile, loc.offset);
+            prop_assert!(back.distance(p) <= 1e-9 * g.tile_side().max(hi.x.abs().max(hi.y.abs())));
+            // The tile's index names the same tile.
+            let idx = g.index(loc.tile).unwrap();
+            prop_assert_eq!(g.tile(idx), Some(loc.tile));
+        }
+
+        #[test]
+        fn tiles_partition_the_grid(g in arb_grid(), u in 0.0..1.0f64, v in 0.0..1.0f64) {
+            let (lo, hi) = g.bounds();
+            let p = Enu::new(lo.x + u * (hi.x - lo.x), hi.y - v * (hi.y - lo.y));
+            let t = g.tile_side();
+            // Exactly one tile's half-open square holds p.
+            let owners = [-1i64, 0, 1].iter().flat_map(|dr| [-1i64, 0, 1].map(|dc| (dc, *dr)))
+                .filter_map(|(dc, dr)| {
+                    let own = g.tile_of(p)?;
+                    let col = i64::from(own.col) + dc;
+                    let row = i64::from(own.row) + dr;
+                    if col < 0 || row < 0 { return None; }
+                    let tile = TileId { col: col as u32, row: row as u32 };
+                    let c = g.centre(tile);
+                    let inside = p.x >= c.x - t / 2.0 && p.x < c.x + t / 2.0
+                        && p.y > c.y - t / 2.0 && p.y <= c.y + t / 2.0;
+                    (g.has(tile) && inside).then_some(tile)
+                })
+                .collect::<Vec<_>>();
+            prop_assert_eq!(owners, vec![g.tile_of(p).unwrap()]);
+            // And the area requested is covered.
+            prop_assert!(g.area().contains(p) <= g.contains(p));
+        }
+
+        #[test]
+        fn outside_positions_are_rejected(g in arb_grid(), side in 0..4u8, u in 0.0..1.0f64, d in 1e-6..1e6f64) {
+            let (lo, hi) = g.bounds();
+            let along = |a: f64, b: f64| a + u * (b - a);
+            let p = match side {
+                0 => Enu::new(lo.x - d, along(lo.y, hi.y)),
+                1 => Enu::new(hi.x + d, along(lo.y, hi.y)),
+                2 => Enu::new(along(lo.x, hi.x), lo.y - d),
+                _ => Enu::new(along(lo.x, hi.x), hi.y + d),
+            };
+            prop_assert!(g.locate(p).is_none(), "{p:?} outside {lo:?}..{hi:?}");
+        }
+
+        #[test]
+        fn every_area_point_has_a_tile(g in arb_grid(), u in 0.0..=1.0f64, v in 0.0..1.0f64) {
+            let a = g.area();
+            // The whole requested area except its east/south edges is covered.
+            let p = Enu::new(a.min().x + u * a.width() * 0.999_999, a.max().y - v * a.height());
+            prop_assert!(g.contains(p));
+        }
+    }
+}
