@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod grid;
 mod output;
+mod world;
 
 /// rewag — localize a vehicle without GPS by matching limited-FOV camera
 /// frames against satellite imagery, fused over time by a particle filter
@@ -28,6 +29,9 @@ enum Command {
     Grid(grid::GridArgs),
     /// Find the tile and in-tile offset of a latitude/longitude.
     Locate(grid::LocateArgs),
+    /// Build a synthetic city and write its overview, a drive, sample
+    /// tiles, street views and panoramas, and optional dataset exports.
+    World(world::WorldArgs),
     /// Measure whole pipelines: medians, and ratios against a reference run
     /// in the same process.
     Bench(bench::BenchArgs),
@@ -37,6 +41,7 @@ fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Grid(a) => grid::run(a),
         Command::Locate(a) => grid::locate(a),
+        Command::World(a) => world::run(a),
         Command::Bench(a) => bench::run(a),
     }
 }

@@ -1,0 +1,226 @@
+//! The synthetic city: rewag's embedded stand-in for real cross-view data
+//! (`DESIGN.md` §6).
+//!
+//! A [`City`] is deterministic from its seed and generated lazily: only its
+//! street lines live in memory, and the buildings and trees of any block are
+//! regenerated on demand, so a 15 km city costs a few kilobytes until
+//! something is rendered. It renders north-up overhead imagery (satellite
+//! tiles) with shadows, street-level pinhole views and equirectangular
+//! panoramas in three lighting conditions, drives along its roads with
+//! noisy odometry and compass, and exports itself in the real datasets'
+//! formats so that the real loaders run on it.
+//!
+//! ```
+//! use rewag_world::{City, CityConfig, Condition, Style, DriveConfig};
+//! use rewag_geo::TileGrid;
+//!
+//! let city = City::new(CityConfig { seed: 7, style: Style::Grid, size: 1000.0, origin: None }).unwrap();
+//! let grid = TileGrid::new(*city.area(), 60.0).unwrap();
+//! let drive = city.drive(DriveConfig { frames: 3, ..DriveConfig::default() }).unwrap();
+//! let pose = drive.frames[1].truth;
+//! let tile = grid.locate(pose.position).unwrap().tile;
+//! let sat = city.tile(&grid, tile, 64, Condition::Sunny);
+//! let view = city.view(&rewag_world::Camera::street(pose.position, pose.heading, 90.0, 64, 32), Condition::Overcast);
+//! assert_eq!((sat.width(), view.width(), view.height()), (64, 64, 32));
+//! ```
+
+mod blocks;
+pub mod condition;
+pub mod drive;
+pub mod export;
+pub mod ground;
+pub mod hash;
+pub mod layout;
+pub mod overhead;
+mod palette;
+mod raster;
+
+pub use condition::{Condition, Lighting};
+pub use drive::{Drive, DriveConfig, Frame, Pose};
+pub use ground::{Camera, GroundRenderer};
+pub use layout::{Plan, Style};
+pub use overhead::{OverheadRenderer, OverheadView};
+
+use image::RgbImage;
+use rewag_geo::{Enu, LatLon, LocalFrame, SearchArea, TileGrid, TileId};
+use serde::{Deserialize, Serialize};
+
+/// What city to build.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CityConfig {
+    pub seed: u64,
+    pub style: Style,
+    /// Side of the square city, metres (200 m … 20 km).
+    pub size: f64,
+    /// Geodetic position of the city centre; Chicago's Loop for grid
+    /// cities, Boston for organic ones when `None`.
+    pub origin: Option<LatLon>,
+}
+
+impl Default for CityConfig {
+    fn default() -> Self {
+        Self {
+            seed: 7,
+            style: Style::Grid,
+            size: 4000.0,
+            origin: None,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    #[error("city size {0} m is outside 200 m … 20 km")]
+    Size(f64),
+    #[error(transparent)]
+    Drive(#[from] drive::DriveError),
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: {source}")]
+    Image {
+        path: String,
+        source: image::ImageError,
+    },
+    #[error(transparent)]
+    Geo(#[from] rewag_geo::GeoError),
+}
+
+/// A procedural city placed on the Earth.
+#[derive(Debug, Clone)]
+pub struct City {
+    config: CityConfig,
+    plan: Plan,
+    area: SearchArea,
+}
+
+impl Camera {
+    /// A level street camera 2 m above the road; heading and FOV in
+    /// radians and degrees as named.
+    pub fn street(position: Enu, heading: f64, hfov_deg: f64, width: u32, height: u32) -> Self {
+        Self {
+            position,
+            height: 2.0,
+            heading,
+            pitch: 0.0,
+            hfov: hfov_deg
+                .clamp(30.0, 180.0)
+                .to_radians()
+                .min(std::f64::consts::PI - 1e-3),
+            width,
+            height_px: height,
+        }
+    }
+}
+
+impl City {
+    pub fn new(config: CityConfig) -> Result<Self, WorldError> {
+        if !(200.0..=20_000.0).contains(&config.size) {
+            return Err(WorldError::Size(config.size));
+        }
+        let origin = match (config.origin, config.style) {
+            (Some(o), _) => o,
+            (None, Style::Grid) => LatLon::new(41.8781, -87.6298)?,
+            (None, Style::Organic) => LatLon::new(42.3601, -71.0589)?,
+        };
+        let area = SearchArea::around(origin, config.size, config.size)?;
+        Ok(Self {
+            config,
+            plan: Plan::new(config.seed, config.style, config.size),
+            area,
+        })
+    }
+
+    pub fn config(&self) -> &CityConfig {
+        &self.config
+    }
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+    /// The city's square, centred on its origin.
+    pub fn area(&self) -> &SearchArea {
+        &self.area
+    }
+    pub fn frame(&self) -> &LocalFrame {
+        self.area.frame()
+    }
+
+    /// An overhead (satellite) image of any window.
+    pub fn overhead(&self, view: &OverheadView, condition: Condition) -> RgbImage {
+        overhead::render(&self.plan, view, &condition.lighting())
+    }
+
+    /// The overhead image of one tile of a grid, `px` pixels square.
+    pub fn tile(&self, grid: &TileGrid, tile: TileId, px: u32, condition: Condition) -> RgbImage {
+        let view = OverheadView {
+            centre: grid.centre(tile),
+            metres_per_pixel: grid.tile_side() / f64::from(px),
+            width: px,
+            height: px,
+        };
+        self.overhead(&view, condition)
+    }
+
+    /// A pinhole street view.
+    pub fn view(&self, camera: &Camera, condition: Condition) -> RgbImage {
+        GroundRenderer::default().view(&self.plan, camera, &condition.lighting())
+    }
+
+    /// An equirectangular panorama 2 m above `position`.
+    pub fn panorama(
+        &self,
+        position: Enu,
+        width: u32,
+        height: u32,
+        condition: Condition,
+    ) -> RgbImage {
+        GroundRenderer::default().panorama(
+            &self.plan,
+            position,
+            2.0,
+            width,
+            height,
+            &condition.lighting(),
+        )
+    }
+
+    /// A drive along the city's roads.
+    pub fn drive(&self, config: DriveConfig) -> Result<Drive, WorldError> {
+        Ok(drive::drive(&self.plan, config)?)
+    }
+
+    /// The whole city (or a window of it) at a coarse resolution, rendered in
+    /// pieces so that memory stays bounded for any city size.
+    pub fn overview(&self, px: u32, condition: Condition) -> RgbImage {
+        let size = self.config.size;
+        let mpp = size / f64::from(px);
+        let mut img = RgbImage::new(px, px);
+        let mut r = OverheadRenderer::default();
+        let light = condition.lighting();
+        const PIECE: u32 = 256;
+        for py in (0..px).step_by(PIECE as usize) {
+            for pxx in (0..px).step_by(PIECE as usize) {
+                let (w, h) = (PIECE.min(px - pxx), PIECE.min(px - py));
+                let centre = Enu::new(
+                    -size / 2.0 + (f64::from(pxx) + f64::from(w) / 2.0) * mpp,
+                    size / 2.0 - (f64::from(py) + f64::from(h) / 2.0) * mpp,
+                );
+                let piece = r.render(
+                    &self.plan,
+                    &OverheadView {
+                        centre,
+                        metres_per_pixel: mpp,
+                        width: w,
+                        height: h,
+                    },
+                    &light,
+                );
+                image::imageops::replace(&mut img, &piece, i64::from(pxx), i64::from(py));
+            }
+        }
+        img
+    }
+}
