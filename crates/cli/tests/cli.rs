@@ -3,7 +3,10 @@
 use std::process::Command;
 
 fn rewag(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_rewag")).args(args).output().expect("run rewag")
+    Command::new(env!("CARGO_BIN_EXE_rewag"))
+        .args(args)
+        .output()
+        .expect("run rewag")
 }
 
 #[test]
@@ -15,7 +18,10 @@ fn help_lists_only_working_subcommands() {
         assert!(text.contains(cmd), "{cmd} missing from --help");
     }
     for later in ["demo", "train", "build-db", "localize", "eval"] {
-        assert!(!text.lines().any(|l| l.trim_start().starts_with(later)), "{later} is listed but not built yet");
+        assert!(
+            !text.lines().any(|l| l.trim_start().starts_with(later)),
+            "{later} is listed but not built yet"
+        );
     }
 }
 
@@ -23,21 +29,55 @@ fn help_lists_only_working_subcommands() {
 fn grid_writes_geojson_and_locate_finds_the_tile() {
     let dir = tempfile::tempdir().unwrap();
     let gj = dir.path().join("tiles.geojson");
-    let out = rewag(&["grid", "--origin", "41.8781,-87.6298", "--extent", "600,300", "--geojson", gj.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = rewag(&[
+        "grid",
+        "--origin",
+        "41.8781,-87.6298",
+        "--extent",
+        "600,300",
+        "--geojson",
+        gj.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(String::from_utf8_lossy(&out.stdout).contains("10 × 5 = 50"));
-    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&gj).unwrap()).unwrap();
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&gj).unwrap()).unwrap();
     assert_eq!(doc["features"].as_array().unwrap().len(), 50);
 
-    let out = rewag(&["locate", "--origin", "41.8781,-87.6298", "--extent", "600,300", "--point", "41.8781,-87.6298"]);
+    let out = rewag(&[
+        "locate",
+        "--origin",
+        "41.8781,-87.6298",
+        "--extent",
+        "600,300",
+        "--point",
+        "41.8781,-87.6298",
+    ]);
     assert!(out.status.success());
     assert!(String::from_utf8_lossy(&out.stdout).contains("col 5, row 2"));
     // Outside, and malformed input: clear errors, no panic.
-    let out = rewag(&["locate", "--origin", "41.8781,-87.6298", "--extent", "600,300", "--point", "42.0,-87.6298"]);
-    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("outside the grid"));
+    let out = rewag(&[
+        "locate",
+        "--origin",
+        "41.8781,-87.6298",
+        "--extent",
+        "600,300",
+        "--point",
+        "42.0,-87.6298",
+    ]);
+    assert!(
+        !out.status.success() && String::from_utf8_lossy(&out.stderr).contains("outside the grid")
+    );
     let out = rewag(&["grid", "--origin", "41.8781,abc"]);
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("--origin") && err.contains("abc"), "{err}");
+    assert!(
+        !out.status.success() && err.contains("--origin") && err.contains("abc"),
+        "{err}"
+    );
     assert!(!err.contains("panicked"));
 }
 
@@ -46,17 +86,46 @@ fn world_writes_every_product_and_is_reproducible() {
     let dir = tempfile::tempdir().unwrap();
     let run = |out: &std::path::Path| {
         let o = rewag(&[
-            "world", "--seed", "7", "--style", "organic", "--size-km", "1", "--out", out.to_str().unwrap(),
-            "--frames", "6", "--samples", "2", "--vigor", "--vigor-size", "64,32", "--sequence",
+            "world",
+            "--seed",
+            "7",
+            "--style",
+            "organic",
+            "--size-km",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+            "--frames",
+            "6",
+            "--samples",
+            "2",
+            "--vigor",
+            "--vigor-size",
+            "64,32",
+            "--sequence",
         ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     run(&a);
     run(&b);
-    for f in ["overview.png", "drive.png", "drive.csv", "samples/00_tile.png", "samples/00_view90.png", "samples/00_view72.png", "samples/01_pano.png", "sequence/sequence.csv"] {
-        let (x, y) = (std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap());
+    for f in [
+        "overview.png",
+        "drive.png",
+        "drive.csv",
+        "samples/00_tile.png",
+        "samples/00_view90.png",
+        "samples/00_view72.png",
+        "samples/01_pano.png",
+        "sequence/sequence.csv",
+    ] {
+        let (x, y) = (
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+        );
         assert_eq!(x, y, "{f} differs between two runs with the same seed");
     }
-    assert!(a.join("vigor/splits/Synth7/pano_label_balanced.txt").exists());
+    assert!(a
+        .join("vigor/splits/Synth7/pano_label_balanced.txt")
+        .exists());
 }

@@ -1,0 +1,112 @@
+//! Backbones: a stack of 3×3 convolutions with ReLU and 2×2 max-pools.
+//!
+//! VGG-16 and the small CPU backbone are the same struct with different
+//! layer lists (see [`crate::config::Backbone`]). Weight names follow
+//! torchvision's `nn.Sequential` numbering (`features.N.weight`, N counting
+//! convolution, ReLU and pool layers alike), so torchvision checkpoints load
+//! as published.
+
+use crate::config::Layer;
+use crate::weights::{init, NamedTensors, WeightError};
+use burn::module::{Module, Param};
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::PaddingConfig2d;
+use burn::tensor::module::max_pool2d;
+use burn::tensor::ops::MaxPoolOptions;
+use burn::tensor::{activation::relu, Device, Tensor};
+
+#[derive(Module, Debug)]
+pub struct ConvStack {
+    convs: Vec<Conv2d>,
+    /// For each convolution, whether a pool follows it.
+    #[module(skip)]
+    pool_after: Vec<bool>,
+    /// torchvision index of each convolution.
+    #[module(skip)]
+    index: Vec<usize>,
+}
+
+impl ConvStack {
+    /// PyTorch's default initialization: weights and biases uniform in
+    /// ±1/√fan_in.
+    pub fn new(layers: &[Layer], device: &Device, rng: &mut impl rand::Rng) -> Self {
+        let (mut convs, mut pool_after, mut index) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut ch, mut n) = (3usize, 0usize);
+        for l in layers {
+            match *l {
+                Layer::Conv(out) => {
+                    let mut conv = Conv2dConfig::new([ch, out], [3, 3])
+                        .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+                        .init(device);
+                    let bound = 1.0 / ((ch * 9) as f32).sqrt();
+                    conv.weight =
+                        Param::from_tensor(init::uniform([out, ch, 3, 3], bound, rng, device));
+                    conv.bias = Some(Param::from_tensor(init::uniform([out], bound, rng, device)));
+                    convs.push(conv);
+                    pool_after.push(false);
+                    index.push(n);
+                    ch = out;
+                    n += 2; // conv, ReLU
+                }
+                Layer::Pool => {
+                    if let Some(last) = pool_after.last_mut() {
+                        *last = true;
+                    }
+                    n += 1;
+                }
+            }
+        }
+        Self {
+            convs,
+            pool_after,
+            index,
+        }
+    }
+
+    /// [B, 3, H, W] → [B, C, H/r, W/r].
+    pub fn forward(&self, mut x: Tensor<4>) -> Tensor<4> {
+        for (conv, &pool) in self.convs.iter().zip(&self.pool_after) {
+            x = relu(conv.forward(x));
+            if pool {
+                x = max_pool2d(x, MaxPoolOptions::new([2, 2]));
+            }
+        }
+        x
+    }
+
+    /// Weights as `features.N.weight` / `features.N.bias`.
+    pub fn export(&self, prefix: &str, out: &mut NamedTensors) {
+        for (conv, &i) in self.convs.iter().zip(&self.index) {
+            out.push4(format!("{prefix}features.{i}.weight"), conv.weight.val());
+            if let Some(b) = &conv.bias {
+                out.push1(format!("{prefix}features.{i}.bias"), b.val());
+            }
+        }
+    }
+
+    /// Loads every convolution from torchvision-named tensors.
+    pub fn load(
+        &mut self,
+        prefix: &str,
+        from: &NamedTensors,
+        device: &Device,
+    ) -> Result<(), WeightError> {
+        for (conv, &i) in self.convs.iter_mut().zip(&self.index) {
+            let shape = conv.weight.val().dims();
+            conv.weight = Param::from_tensor(from.get4(
+                &format!("{prefix}features.{i}.weight"),
+                shape,
+                device,
+            )?);
+            if let Some(b) = &conv.bias {
+                let shape = b.val().dims();
+                conv.bias = Some(Param::from_tensor(from.get1(
+                    &format!("{prefix}features.{i}.bias"),
+                    shape,
+                    device,
+                )?));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,198 @@
+//! The architecture, as a plain serde struct stored in every model file.
+
+use serde::{Deserialize, Serialize};
+
+/// The layers of a backbone: 3×3 convolutions (padding 1, each followed by
+/// ReLU) given by their output channels, and 2×2 max-pools (stride 2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Layer {
+    Conv(usize),
+    Pool,
+}
+
+/// Which backbone (both have the same interface: image in, C×H×W out).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum Backbone {
+    /// torchvision's `vgg16().features`: conv1_1 … conv5_3 and five pools.
+    Vgg16,
+    /// A small stack for CPU-scale training and the embedded default.
+    Small { layers: Vec<Layer> },
+}
+
+impl Backbone {
+    /// The small default: 16-32-64-128 channels, four pools (÷16).
+    pub fn small() -> Self {
+        use Layer::*;
+        Self::Small {
+            layers: vec![
+                Conv(16),
+                Pool,
+                Conv(32),
+                Pool,
+                Conv(64),
+                Pool,
+                Conv(128),
+                Conv(128),
+                Pool,
+            ],
+        }
+    }
+
+    pub fn layers(&self) -> Vec<Layer> {
+        use Layer::*;
+        match self {
+            Self::Vgg16 => {
+                let mut v = Vec::new();
+                for (convs, ch) in [(2, 64), (2, 128), (3, 256), (3, 512), (3, 512)] {
+                    v.extend(std::iter::repeat_n(Conv(ch), convs));
+                    v.push(Pool);
+                }
+                v
+            }
+            Self::Small { layers } => layers.clone(),
+        }
+    }
+
+    /// Output channels C.
+    pub fn channels(&self) -> usize {
+        self.layers()
+            .iter()
+            .rev()
+            .find_map(|l| match l {
+                Layer::Conv(c) => Some(*c),
+                Layer::Pool => None,
+            })
+            .unwrap_or(3)
+    }
+
+    /// Spatial reduction factor (2^pools).
+    pub fn reduction(&self) -> usize {
+        1 << self.layers().iter().filter(|l| **l == Layer::Pool).count()
+    }
+}
+
+/// What the ground branch is told about the particle's pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PoseEncoding {
+    /// ReWAG: u = (cos ψ, sin ψ, δx, δy).
+    #[default]
+    Full,
+    /// Ablation "without position": u = (cos ψ, sin ψ).
+    HeadingOnly,
+    /// WAG: no pose input.
+    None,
+}
+
+impl PoseEncoding {
+    pub fn dim(self) -> usize {
+        match self {
+            Self::Full => 4,
+            Self::HeadingOnly => 2,
+            Self::None => 0,
+        }
+    }
+
+    /// u for a camera heading ψ (radians, clockwise from north) and a
+    /// normalized in-tile offset δ (east, north).
+    #[inline]
+    pub fn encode(self, heading: f32, dx: f32, dy: f32) -> [f32; 4] {
+        let (s, c) = heading.sin_cos();
+        match self {
+            Self::Full => [c, s, dx, dy],
+            Self::HeadingOnly => [c, s, 0.0, 0.0],
+            Self::None => [0.0; 4],
+        }
+    }
+}
+
+/// How RGB pixels become network input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Normalization {
+    /// torchvision: RGB in [0, 1], minus (0.485, 0.456, 0.406), over (0.229, 0.224, 0.225).
+    #[default]
+    ImageNet,
+    /// VIGOR/SAFA (Caffe VGG): BGR order, 0–255, minus (103.939, 116.779, 123.68).
+    VigorBgr,
+}
+
+/// The whole architecture.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetConfig {
+    pub backbone: Backbone,
+    /// SAFA heads K.
+    pub heads: usize,
+    pub pose: PoseEncoding,
+    /// Satellite input [height, width].
+    pub sat_size: [usize; 2],
+    /// Ground input [height, width].
+    pub ground_size: [usize; 2],
+    pub normalization: Normalization,
+}
+
+impl NetConfig {
+    /// VIGOR's architecture: VGG-16, 8 heads, 320×320 tiles, 90° crops of 320×160.
+    pub fn vigor() -> Self {
+        Self {
+            backbone: Backbone::Vgg16,
+            heads: 8,
+            pose: PoseEncoding::Full,
+            sat_size: [320, 320],
+            ground_size: [320, 160],
+            normalization: Normalization::ImageNet,
+        }
+    }
+
+    /// The small CPU model: 128×128 tiles, 128×64 ground views.
+    pub fn small() -> Self {
+        Self {
+            backbone: Backbone::small(),
+            heads: 8,
+            pose: PoseEncoding::Full,
+            sat_size: [128, 128],
+            ground_size: [128, 64],
+            normalization: Normalization::ImageNet,
+        }
+    }
+
+    /// Feature-map positions P of the satellite and ground branches.
+    pub fn positions(&self) -> (usize, usize) {
+        let r = self.backbone.reduction();
+        (
+            self.sat_size[0] / r * (self.sat_size[1] / r),
+            self.ground_size[0] / r * (self.ground_size[1] / r),
+        )
+    }
+
+    /// Descriptor length K·C.
+    pub fn descriptor_dim(&self) -> usize {
+        self.heads * self.backbone.channels()
+    }
+
+    /// Checks the sizes fit together.
+    pub fn validate(&self) -> Result<(), String> {
+        let r = self.backbone.reduction();
+        for (what, s) in [
+            ("sat_size", self.sat_size),
+            ("ground_size", self.ground_size),
+        ] {
+            if s[0] % r != 0 || s[1] % r != 0 || s[0] < r || s[1] < r {
+                return Err(format!(
+                    "{what} {s:?} must be a positive multiple of the backbone's reduction {r}"
+                ));
+            }
+        }
+        let (ps, pg) = self.positions();
+        if ps < 2 || pg < 2 {
+            return Err("feature maps need at least 2 positions".into());
+        }
+        if self.heads == 0 {
+            return Err("heads must be at least 1".into());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,276 @@
+use crate::backbone::ConvStack;
+use crate::config::NetConfig;
+use crate::safa::Safa;
+use crate::shortcut::PoseBasis;
+use crate::weights::{NamedTensors, WeightError};
+use burn::module::Module;
+use burn::tensor::{Device, Tensor, TensorData};
+use std::path::Path;
+
+/// The two branches (weights not shared, as in VIGOR/SAFA).
+#[derive(Module, Debug)]
+pub struct Siamese {
+    pub sat_backbone: ConvStack,
+    pub ground_backbone: ConvStack,
+    pub sat_head: Safa,
+    pub ground_head: Safa,
+}
+
+/// A model: its architecture, its weights and their content hash.
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub config: NetConfig,
+    pub net: Siamese,
+    pub device: Device,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("invalid architecture: {0}")]
+    Config(String),
+    #[error(transparent)]
+    Weights(#[from] WeightError),
+    #[error("{path}: not a rewag model file (no `rewag.config` in its metadata)")]
+    NotAModel { path: String },
+    #[error("{path}: `rewag.config` does not parse: {why}")]
+    BadConfig { path: String, why: String },
+    #[error("{path}: the file's architecture differs from the one asked for:\n  file:  {file}\n  asked: {asked}")]
+    Mismatch {
+        path: String,
+        file: String,
+        asked: String,
+    },
+    #[error(
+        "{path}: content hash {found} differs from the recorded {recorded}: the file is damaged"
+    )]
+    Hash {
+        path: String,
+        recorded: String,
+        found: String,
+    },
+}
+
+/// One frame's backbone output, computed once and shared by all particles.
+#[derive(Debug, Clone)]
+pub struct GroundFrame {
+    /// F as [C, P].
+    pub features: Tensor<2>,
+}
+
+const CONFIG_KEY: &str = "rewag.config";
+const HASH_KEY: &str = "rewag.hash";
+
+fn flat<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .as_slice::<f32>()
+        .expect("f32")
+        .to_vec()
+}
+
+impl Model {
+    /// A freshly initialized model (seeded).
+    pub fn new(config: NetConfig, device: &Device, seed: u64) -> Result<Self, ModelError> {
+        config.validate().map_err(ModelError::Config)?;
+        let mut rng = <rand_pcg::Pcg64Mcg as rand::SeedableRng>::seed_from_u64(seed);
+        let (ps, pg) = config.positions();
+        let layers = config.backbone.layers();
+        let net = Siamese {
+            sat_backbone: ConvStack::new(&layers, device, &mut rng),
+            ground_backbone: ConvStack::new(&layers, device, &mut rng),
+            sat_head: Safa::new(config.heads, ps, 0, device, &mut rng),
+            ground_head: Safa::new(config.heads, pg, config.pose.dim(), device, &mut rng),
+        };
+        Ok(Self {
+            config,
+            net,
+            device: device.clone(),
+        })
+    }
+
+    /// Unit descriptors [B, K·C] of satellite images [B, 3, H, W].
+    pub fn satellite(&self, images: Tensor<4>) -> Tensor<2> {
+        let f = self.net.sat_backbone.forward(images);
+        let [b, c, h, w] = f.dims();
+        self.net.sat_head.forward(f.reshape([b, c, h * w]), None)
+    }
+
+    /// Unit descriptors [B, K·C] of ground images [B, 3, H, W] at poses
+    /// [B, d] (ignored by a model without pose input).
+    pub fn ground(&self, images: Tensor<4>, poses: Option<Tensor<2>>) -> Tensor<2> {
+        let f = self.net.ground_backbone.forward(images);
+        let [b, c, h, w] = f.dims();
+        self.net
+            .ground_head
+            .forward(f.reshape([b, c, h * w]), poses)
+    }
+
+    /// The backbone pass of one ground image [1, 3, H, W].
+    pub fn ground_frame(&self, image: Tensor<4>) -> GroundFrame {
+        let f = self.net.ground_backbone.forward(image);
+        let [_, c, h, w] = f.dims();
+        GroundFrame {
+            features: f.reshape([c, h * w]),
+        }
+    }
+
+    /// The direct evaluation: the full SAFA head once per pose [N, d].
+    pub fn ground_at_poses(&self, frame: &GroundFrame, poses: Tensor<2>) -> Tensor<2> {
+        self.net
+            .ground_head
+            .forward_shared(frame.features.clone(), poses)
+    }
+
+    /// g0 and G of one frame (the shortcut's per-frame basis).
+    pub fn pose_basis(&self, frame: &GroundFrame) -> PoseBasis {
+        let head = &self.net.ground_head;
+        let [c, p] = frame.features.dims();
+        let [k, zin, h] = head.w1.val().dims();
+        let d = zin - p;
+        let f = flat(frame.features.clone());
+        let (w1, b1, w2, b2) = (
+            flat(head.w1.val()),
+            flat(head.b1.val()),
+            flat(head.w2.val()),
+            flat(head.b2.val()),
+        );
+        let m: Vec<f64> = (0..p)
+            .map(|j| {
+                (0..c)
+                    .map(|ch| f64::from(f[ch * p + j]))
+                    .fold(f64::MIN, f64::max)
+            })
+            .collect();
+        // Per head, the attention's constant part a0 (P) and its pose part A
+        // (d × P); then g0 and G for all heads in one product F · [a0 | A]ᵀ.
+        let cols = k * (1 + d);
+        let mut basis = vec![0.0f32; p * cols];
+        for kk in 0..k {
+            let w1k = &w1[kk * zin * h..(kk + 1) * zin * h];
+            let w2k = &w2[kk * h * p..(kk + 1) * h * p];
+            let hidden0: Vec<f64> = (0..h)
+                .map(|j| {
+                    f64::from(b1[kk * h + j])
+                        + (0..p)
+                            .map(|i| m[i] * f64::from(w1k[i * h + j]))
+                            .sum::<f64>()
+                })
+                .collect();
+            for q in 0..p {
+                let a0 = f64::from(b2[kk * p + q])
+                    + (0..h)
+                        .map(|j| hidden0[j] * f64::from(w2k[j * p + q]))
+                        .sum::<f64>();
+                basis[q * cols + kk * (1 + d)] = a0 as f32;
+                for r in 0..d {
+                    let a = (0..h)
+                        .map(|j| f64::from(w1k[(p + r) * h + j]) * f64::from(w2k[j * p + q]))
+                        .sum::<f64>();
+                    basis[q * cols + kk * (1 + d) + 1 + r] = a as f32;
+                }
+            }
+        }
+        let basis = Tensor::<2>::from_data(TensorData::new(basis, [p, cols]), &self.device);
+        let prod = flat(frame.features.clone().matmul(basis)); // [C, K·(1+d)]
+        let dim = k * c;
+        let (mut g0, mut g) = (vec![0.0f32; dim], vec![0.0f32; dim * d]);
+        for kk in 0..k {
+            for ch in 0..c {
+                let row = &prod[ch * cols + kk * (1 + d)..ch * cols + (kk + 1) * (1 + d)];
+                let out = kk * c + ch;
+                g0[out] = row[0];
+                g[out * d..(out + 1) * d].copy_from_slice(&row[1..]);
+            }
+        }
+        PoseBasis {
+            encoding: self.config.pose,
+            g0,
+            g,
+        }
+    }
+
+    /// Every weight, by name (`sat.features.N.weight`, `ground.head.w1`, …).
+    pub fn tensors(&self) -> NamedTensors {
+        let mut t = NamedTensors::default();
+        self.net.sat_backbone.export("sat.", &mut t);
+        self.net.ground_backbone.export("ground.", &mut t);
+        self.net.sat_head.export("sat.head.", &mut t);
+        self.net.ground_head.export("ground.head.", &mut t);
+        t
+    }
+
+    /// The content hash over architecture and weights.
+    pub fn hash(&self) -> String {
+        self.tensors()
+            .content_hash(&serde_json::to_string(&self.config).expect("config serializes"))
+    }
+
+    /// Saves as safetensors with the architecture and hash in the metadata.
+    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
+        let mut t = self.tensors();
+        let config = serde_json::to_string(&self.config).expect("config serializes");
+        let hash = t.content_hash(&config);
+        t.metadata.insert(CONFIG_KEY.into(), config);
+        t.metadata.insert(HASH_KEY.into(), hash);
+        Ok(t.write(path)?)
+    }
+
+    /// Loads a model file; with `expect`, refuses one of another architecture.
+    pub fn load(
+        path: &Path,
+        expect: Option<&NetConfig>,
+        device: &Device,
+    ) -> Result<Self, ModelError> {
+        let p = path.display().to_string();
+        let t = NamedTensors::read(path)?;
+        let text = t
+            .metadata
+            .get(CONFIG_KEY)
+            .ok_or_else(|| ModelError::NotAModel { path: p.clone() })?;
+        let config: NetConfig = serde_json::from_str(text).map_err(|e| ModelError::BadConfig {
+            path: p.clone(),
+            why: e.to_string(),
+        })?;
+        if let Some(want) = expect {
+            if *want != config {
+                return Err(ModelError::Mismatch {
+                    path: p,
+                    file: text.clone(),
+                    asked: serde_json::to_string(want).expect("config serializes"),
+                });
+            }
+        }
+        let found = t.content_hash(text);
+        if let Some(recorded) = t.metadata.get(HASH_KEY) {
+            if *recorded != found {
+                return Err(ModelError::Hash {
+                    path: p,
+                    recorded: recorded.clone(),
+                    found,
+                });
+            }
+        }
+        let mut model = Self::new(config, device, 0)?;
+        model.net.sat_backbone.load("sat.", &t, device)?;
+        model.net.ground_backbone.load("ground.", &t, device)?;
+        model.net.sat_head.load("sat.head.", &t, device)?;
+        model.net.ground_head.load("ground.head.", &t, device)?;
+        Ok(model)
+    }
+
+    /// Loads torchvision `features.N` weights (e.g. a VGG-16 checkpoint)
+    /// into both backbones.
+    pub fn load_torchvision_backbone(&mut self, path: &Path) -> Result<(), ModelError> {
+        let t = NamedTensors::read(path)?;
+        self.net.sat_backbone.load("", &t, &self.device)?;
+        self.net.ground_backbone.load("", &t, &self.device)?;
+        Ok(())
+    }
+
+    /// Poses [N, d] as a tensor from encoded rows.
+    pub fn pose_tensor(&self, poses: &[[f32; 4]]) -> Tensor<2> {
+        let d = self.config.pose.dim().max(1);
+        let flat: Vec<f32> = poses.iter().flat_map(|u| u[..d].iter().copied()).collect();
+        Tensor::from_data(TensorData::new(flat, [poses.len(), d]), &self.device)
+    }
+}

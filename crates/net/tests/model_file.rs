@@ -1,0 +1,76 @@
+//! Model files: round trip, and refusal of a mismatch or a damaged file.
+
+use burn::tensor::{Device, Tensor};
+use rewag_net::{Model, ModelError, NetConfig, PoseEncoding};
+
+/// Seeded N(0, 1)-ish inputs (independent of the device's global RNG).
+fn noise<const D: usize>(shape: [usize; D], seed: u64, device: &Device) -> Tensor<D> {
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let n: usize = shape.iter().product();
+    let v: Vec<f32> = (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            ((s >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 3.4
+        })
+        .collect();
+    Tensor::from_data(burn::tensor::TensorData::new(v, shape), device)
+}
+
+fn small() -> NetConfig {
+    let mut c = NetConfig::small();
+    c.sat_size = [32, 32];
+    c.ground_size = [32, 16];
+    c
+}
+
+#[test]
+fn save_load_round_trip_and_refusals() {
+    let device = Device::flex();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.safetensors");
+    let model = Model::new(small(), &device, 4).unwrap();
+    model.save(&path).unwrap();
+    let back = Model::load(&path, Some(&small()), &device).unwrap();
+    assert_eq!(back.hash(), model.hash());
+    let x = noise([2, 3, 32, 32], 262, &device);
+    let (a, b) = (
+        model.satellite(x.clone()).into_data(),
+        back.satellite(x).into_data(),
+    );
+    assert_eq!(a.as_slice::<f32>().unwrap(), b.as_slice::<f32>().unwrap());
+
+    // Another model has another hash.
+    assert_ne!(
+        Model::new(small(), &device, 5).unwrap().hash(),
+        model.hash()
+    );
+
+    // Asked for another architecture: refused, naming both.
+    let mut other = small();
+    other.pose = PoseEncoding::None;
+    match Model::load(&path, Some(&other), &device) {
+        Err(ModelError::Mismatch { file, asked, .. }) => {
+            assert!(file.contains("full") && asked.contains("none"))
+        }
+        r => panic!("expected a mismatch, got {r:?}"),
+    }
+
+    // A damaged byte in the weights: refused by the hash.
+    let mut bytes = std::fs::read(&path).unwrap();
+    let n = bytes.len();
+    bytes[n - 10] ^= 0x40;
+    let bad = dir.path().join("bad.safetensors");
+    std::fs::write(&bad, &bytes).unwrap();
+    assert!(matches!(
+        Model::load(&bad, None, &device),
+        Err(ModelError::Hash { .. })
+    ));
+
+    // Not a safetensors file at all: a clear error naming the file.
+    let junk = dir.path().join("junk.safetensors");
+    std::fs::write(&junk, b"hello").unwrap();
+    let err = Model::load(&junk, None, &device).unwrap_err().to_string();
+    assert!(err.contains("junk.safetensors"), "{err}");
+}

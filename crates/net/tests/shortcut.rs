@@ -1,0 +1,139 @@
+//! The shortcut against the full SAFA head, evaluated per particle.
+
+use burn::tensor::{Device, Tensor};
+use rewag_net::shortcut::{similarities, FrameScorer, Headings, ParticlePoses, TileCache};
+use rewag_net::{Model, NetConfig, PoseEncoding};
+
+/// Seeded N(0, 1)-ish inputs (independent of the device's global RNG).
+fn noise<const D: usize>(shape: [usize; D], seed: u64, device: &Device) -> Tensor<D> {
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let n: usize = shape.iter().product();
+    let v: Vec<f32> = (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            ((s >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 3.4
+        })
+        .collect();
+    Tensor::from_data(burn::tensor::TensorData::new(v, shape), device)
+}
+
+fn uniform(state: &mut u64) -> f32 {
+    *state = state
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    ((*state >> 40) as f32) / (1u64 << 24) as f32
+}
+
+fn to_vec(t: Tensor<2>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .as_slice::<f32>()
+        .unwrap()
+        .to_vec()
+}
+
+#[test]
+fn shortcut_equals_direct_evaluation_at_10000_poses() {
+    let device = Device::flex();
+    for (seed, pose) in [
+        (1u64, PoseEncoding::Full),
+        (2, PoseEncoding::HeadingOnly),
+        (3, PoseEncoding::None),
+    ] {
+        let mut config = NetConfig::small();
+        config.sat_size = [64, 64];
+        config.ground_size = [64, 32];
+        config.pose = pose;
+        let mut model = Model::new(config, &device, seed).unwrap();
+        // Larger pose weights than SAFA's init, so the pose really matters.
+        let [_, zin, _] = model.net.ground_head.w1.val().dims();
+        let (_, p) = model.config.positions();
+        let scale: Vec<f32> = (0..zin).map(|r| if r < p { 1.0 } else { 300.0 }).collect();
+        let scale = Tensor::<1>::from_data(burn::tensor::TensorData::new(scale, [zin]), &device)
+            .reshape([1, zin, 1]);
+        model.net.ground_head.w1 =
+            burn::module::Param::from_tensor(model.net.ground_head.w1.val() * scale);
+        let tiles = to_vec(model.satellite(noise([12, 3, 64, 64], 124, &device)));
+        let dim = model.config.descriptor_dim();
+        let frame = model.ground_frame(noise([1, 3, 64, 32], 814, &device));
+        let scorer = FrameScorer::new(model.pose_basis(&frame));
+
+        let n = 10_000;
+        let mut rng = seed * 77 + 5;
+        let tile_of: Vec<Option<u32>> = (0..n)
+            .map(|_| Some((uniform(&mut rng) * 12.0) as u32 % 12))
+            .collect();
+        let offsets: Vec<[f32; 2]> = (0..n)
+            .map(|_| [uniform(&mut rng) - 0.5, uniform(&mut rng) - 0.5])
+            .collect();
+        let headings: Vec<f32> = (0..n)
+            .map(|_| uniform(&mut rng) * std::f32::consts::TAU)
+            .collect();
+        let poses = ParticlePoses {
+            tiles: &tile_of,
+            offsets: &offsets,
+            headings: Headings::PerParticle(&headings),
+        };
+        let mut fast = vec![0.0; n];
+        similarities(
+            &scorer,
+            &|t| Some(&tiles[t as usize * dim..(t as usize + 1) * dim]),
+            &poses,
+            &mut TileCache::default(),
+            &mut fast,
+        );
+
+        let u: Vec<[f32; 4]> = (0..n)
+            .map(|i| pose.encode(headings[i], offsets[i][0], offsets[i][1]))
+            .collect();
+        let g = to_vec(model.ground_at_poses(&frame, model.pose_tensor(&u)));
+        let (mut worst, mut spread) = (0.0f32, (f32::MAX, f32::MIN));
+        for i in 0..n {
+            let t = tile_of[i].unwrap() as usize;
+            let direct: f32 = g[i * dim..(i + 1) * dim]
+                .iter()
+                .zip(&tiles[t * dim..(t + 1) * dim])
+                .map(|(a, b)| a * b)
+                .sum();
+            worst = worst.max((direct - fast[i]).abs());
+            spread = (spread.0.min(direct), spread.1.max(direct));
+        }
+        eprintln!("{pose:?}: max |shortcut − direct| = {worst:e}, similarities in {spread:?}");
+        assert!(worst <= 1e-5, "{pose:?}: {worst:e}");
+        // The test is only meaningful if the similarities vary.
+        assert!(
+            spread.1 - spread.0 > 0.005,
+            "{pose:?}: similarities barely vary: {spread:?}"
+        );
+    }
+}
+
+#[test]
+fn outside_particles_score_nan() {
+    let device = Device::flex();
+    let mut config = NetConfig::small();
+    config.sat_size = [32, 32];
+    config.ground_size = [32, 16];
+    let model = Model::new(config, &device, 9).unwrap();
+    let frame = model.ground_frame(noise([1, 3, 32, 16], 328, &device));
+    let scorer = FrameScorer::new(model.pose_basis(&frame));
+    let dim = model.config.descriptor_dim();
+    let tile = vec![1.0 / (dim as f32).sqrt(); dim];
+    let tiles = [Some(0), None, Some(7)];
+    let poses = ParticlePoses {
+        tiles: &tiles,
+        offsets: &[[0.0; 2]; 3],
+        headings: Headings::Shared(1.0),
+    };
+    let mut out = [0.0; 3];
+    similarities(
+        &scorer,
+        &|t| (t == 0).then_some(&tile[..]),
+        &poses,
+        &mut TileCache::default(),
+        &mut out,
+    );
+    assert!(out[0].is_finite() && out[1].is_nan() && out[2].is_nan());
+}
