@@ -1,0 +1,100 @@
+//! A generic image sequence: a folder of images plus a CSV, the form the
+//! paper's Boston set takes (see the README for the format).
+//!
+//! Columns by header name: `timestamp`, `image`, `lat`, `lon` required;
+//! `heading` (camera heading, degrees clockwise from north) and
+//! `odom_east`, `odom_north` (metres since the previous row) optional and
+//! may be empty.
+
+use crate::error::{lines, number, read_text, DataError};
+use rewag_geo::{Enu, LatLon};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct SequenceRow {
+    pub line: usize,
+    pub timestamp: f64,
+    /// Image path, resolved against the CSV's folder.
+    pub image: PathBuf,
+    pub position: LatLon,
+    pub heading_deg: Option<f64>,
+    pub odometry: Option<Enu>,
+}
+
+/// Reads `sequence.csv` (or any CSV of that form).
+pub fn read(csv: &Path) -> Result<Vec<SequenceRow>, DataError> {
+    let text = read_text(csv)?;
+    parse(&text, csv)
+}
+
+/// Parses the CSV text; `path` names it in errors and anchors image paths.
+pub fn parse(text: &str, path: &Path) -> Result<Vec<SequenceRow>, DataError> {
+    let mut rows = lines(text);
+    let (hline, header) = rows.next().ok_or_else(|| DataError::file(path, "empty file: expected a header line"))?;
+    let names: Vec<&str> = header.split(',').map(str::trim).collect();
+    let col = |name: &str| names.iter().position(|n| *n == name);
+    let need = |name: &str| col(name).ok_or_else(|| DataError::line(path, hline, format!("the header has no `{name}` column (found: {})", names.join(", "))));
+    let (ct, ci, clat, clon) = (need("timestamp")?, need("image")?, need("lat")?, need("lon")?);
+    let (ch, ce, cn) = (col("heading"), col("odom_east"), col("odom_north"));
+    if ce.is_some() != cn.is_some() {
+        return Err(DataError::line(path, hline, "odom_east and odom_north come together"));
+    }
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut out = Vec::new();
+    for (n, l) in rows {
+        let v: Vec<&str> = l.split(',').map(str::trim).collect();
+        if v.len() != names.len() {
+            return Err(DataError::line(path, n, format!("{} fields, the header has {}", v.len(), names.len())));
+        }
+        let opt = |c: Option<usize>, name: &str| -> Result<Option<f64>, DataError> {
+            match c {
+                Some(c) if !v[c].is_empty() => number(path, n, name, v[c]).map(Some),
+                _ => Ok(None),
+            }
+        };
+        let lat = number(path, n, "lat", v[clat])?;
+        let lon = number(path, n, "lon", v[clon])?;
+        let position = LatLon::new(lat, lon).map_err(|e| DataError::field(path, n, "lat/lon", e.to_string()))?;
+        if v[ci].is_empty() {
+            return Err(DataError::field(path, n, "image", "empty"));
+        }
+        let odometry = match (opt(ce, "odom_east")?, opt(cn, "odom_north")?) {
+            (Some(e), Some(nn)) => Some(Enu::new(e, nn)),
+            (None, None) => None,
+            _ => return Err(DataError::field(path, n, "odom_east/odom_north", "give both or neither")),
+        };
+        out.push(SequenceRow {
+            line: n,
+            timestamp: number(path, n, "timestamp", v[ct])?,
+            image: dir.join(v[ci]),
+            position,
+            heading_deg: opt(ch, "heading")?,
+            odometry,
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn optional_columns_crlf_and_errors() {
+        let p = Path::new("/data/run/sequence.csv");
+        let rows = parse("timestamp,image,lat,lon,heading\r\n0.5,a.png,42.36,-71.06,\r\n1.5,b.png,42.37,-71.06,90\r\n", p).unwrap();
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[0].heading_deg, None);
+        assert_eq!(rows[1].heading_deg, Some(90.0));
+        assert_eq!(rows[1].image, Path::new("/data/run/b.png"));
+        let e = parse("timestamp,image,lat,lon\n0,a.png,42.36,west\n", p).unwrap_err().to_string();
+        assert!(e.contains("sequence.csv:2") && e.contains("`lon`") && e.contains("west"), "{e}");
+        let e = parse("time,image,lat,lon\n", p).unwrap_err().to_string();
+        assert!(e.contains(":1") && e.contains("timestamp"), "{e}");
+        let e = parse("timestamp,image,lat,lon\n0,a.png,42.36\n", p).unwrap_err().to_string();
+        assert!(e.contains(":2") && e.contains("3 fields"), "{e}");
+        let e = parse("timestamp,image,lat,lon\n0,a.png,142.36,1\n", p).unwrap_err().to_string();
+        assert!(e.contains("lat/lon"), "{e}");
+        assert!(parse("", p).is_err());
+    }
+}

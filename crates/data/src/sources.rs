@@ -1,0 +1,206 @@
+//! Satellite sources behind one interface: a north-up image of any tile of
+//! a tile grid at a requested size (`DESIGN.md` §7).
+//!
+//! Every source maps each output pixel centre (ENU → WGS84) into its own
+//! imagery and samples it bilinearly, so tiles are mosaicked across the
+//! source's own tile or image borders. Latitude/longitude are computed
+//! exactly at the tile's corners and interpolated inside it (under a
+//! millimetre of error over a 60 m tile).
+
+use crate::crop::bilinear;
+use crate::error::DataError;
+use crate::geotiff::GeoTiff;
+use crate::vigor::{metres_per_pixel, parse_satellite_name};
+use image::RgbImage;
+use rewag_geo::mercator::{to_world_pixel, WorldPixel, TILE_SIZE};
+use rewag_geo::{Enu, LatLon, TileGrid, TileId};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+pub trait SatelliteSource {
+    /// What and where the imagery is, for database metadata.
+    fn describe(&self) -> String;
+    /// The tile as a `px × px` north-up image.
+    fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError>;
+}
+
+/// Fills a tile image by sampling a function of latitude/longitude; `None`
+/// leaves a pixel black.
+pub fn render(grid: &TileGrid, tile: TileId, px: u32, mut sample: impl FnMut(LatLon) -> Result<Option<[u8; 3]>, DataError>) -> Result<RgbImage, DataError> {
+    let c = grid.centre(tile);
+    let h = grid.tile_side() / 2.0;
+    let f = grid.frame();
+    let corner = |dx: f64, dy: f64| f.to_latlon(Enu::new(c.x + dx, c.y + dy));
+    let (nw, ne, sw, se) = (corner(-h, h), corner(h, h), corner(-h, -h), corner(h, -h));
+    let mut img = RgbImage::new(px, px);
+    for r in 0..px {
+        let v = (f64::from(r) + 0.5) / f64::from(px);
+        for col in 0..px {
+            let u = (f64::from(col) + 0.5) / f64::from(px);
+            let lerp = |a: f64, b: f64, c: f64, d: f64| (a * (1.0 - u) + b * u) * (1.0 - v) + (c * (1.0 - u) + d * u) * v;
+            let p = LatLon { lat: lerp(nw.lat, ne.lat, sw.lat, se.lat), lon: lerp(nw.lon, ne.lon, sw.lon, se.lon) };
+            if let Some(rgb) = sample(p)? {
+                img.put_pixel(col, r, image::Rgb(rgb));
+            }
+        }
+    }
+    Ok(img)
+}
+
+fn load_png(path: &Path) -> Result<RgbImage, DataError> {
+    Ok(image::open(path).map_err(|source| DataError::Image { path: path.to_path_buf(), source })?.to_rgb8())
+}
+
+/// A folder of VIGOR satellite images (`satellite_<lat>_<lon>.png`, 640 px
+/// at zoom 20, named by centre).
+pub struct VigorTiles {
+    dir: PathBuf,
+    zoom: u32,
+    images: Vec<(PathBuf, LatLon, WorldPixel)>,
+    cache: HashMap<usize, RgbImage>,
+}
+
+impl VigorTiles {
+    pub fn open(dir: &Path) -> Result<Self, DataError> {
+        let mut images = Vec::new();
+        for e in std::fs::read_dir(dir).map_err(DataError::io(dir))? {
+            let e = e.map_err(DataError::io(dir))?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with("satellite_") && name.ends_with(".png") {
+                let c = parse_satellite_name(&name).map_err(|why| DataError::file(&e.path(), why))?;
+                let w = to_world_pixel(c, 20).map_err(|g| DataError::file(&e.path(), g.to_string()))?;
+                images.push((e.path(), c, w));
+            }
+        }
+        images.sort_by(|a, b| a.0.cmp(&b.0));
+        if images.is_empty() {
+            return Err(DataError::file(dir, "no satellite_<lat>_<lon>.png images"));
+        }
+        Ok(Self { dir: dir.to_path_buf(), zoom: 20, images, cache: HashMap::new() })
+    }
+
+    /// Metres per pixel of these images at their latitude.
+    pub fn metres_per_pixel(&self, city: &str) -> f64 {
+        metres_per_pixel(city, self.images[0].1.lat)
+    }
+}
+
+impl SatelliteSource for VigorTiles {
+    fn describe(&self) -> String {
+        format!("vigor:{} ({} images, zoom {})", self.dir.display(), self.images.len(), self.zoom)
+    }
+
+    fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError> {
+        // Candidates: images whose centre is within a tile side + 640 px of the tile.
+        let centre = to_world_pixel(grid.centre_latlon(tile), self.zoom).map_err(|g| DataError::file(&self.dir, g.to_string()))?;
+        let reach = 640.0 + grid.tile_side() / 0.05;
+        let near: Vec<usize> = (0..self.images.len()).filter(|&i| (self.images[i].2.x - centre.x).abs() < reach && (self.images[i].2.y - centre.y).abs() < reach).collect();
+        let (images, cache, zoom) = (&self.images, &mut self.cache, self.zoom);
+        render(grid, tile, px, |p| {
+            let w = to_world_pixel(p, zoom).map_err(|g| DataError::file(Path::new("."), g.to_string()))?;
+            // The image whose centre is nearest (in pixels) and that contains p.
+            let best = near
+                .iter()
+                .copied()
+                .filter(|&i| (w.x - images[i].2.x).abs() < 320.0 && (w.y - images[i].2.y).abs() < 320.0)
+                .min_by(|&a, &b| {
+                    let d = |i: usize| (w.x - images[i].2.x).abs().max((w.y - images[i].2.y).abs());
+                    d(a).total_cmp(&d(b))
+                });
+            let Some(i) = best else { return Ok(None) };
+            if !cache.contains_key(&i) {
+                if cache.len() > 64 {
+                    cache.clear();
+                }
+                cache.insert(i, load_png(&images[i].0)?);
+            }
+            let img = &cache[&i];
+            let (sx, sy) = (f64::from(img.width()) / 640.0, f64::from(img.height()) / 640.0);
+            let (x, y) = ((w.x - images[i].2.x + 320.0) * sx - 0.5, (w.y - images[i].2.y + 320.0) * sy - 0.5);
+            Ok(Some(bilinear(img, x, y, false)))
+        })
+    }
+}
+
+/// A slippy-map folder `z/x/y.png` at one zoom.
+pub struct XyzTiles {
+    root: PathBuf,
+    zoom: u32,
+    cache: HashMap<(u32, u32), RgbImage>,
+}
+
+impl XyzTiles {
+    pub fn open(root: &Path, zoom: u32) -> Result<Self, DataError> {
+        let z = root.join(zoom.to_string());
+        if !z.is_dir() {
+            return Err(DataError::file(&z, format!("no zoom-{zoom} folder in the XYZ tree")));
+        }
+        Ok(Self { root: root.to_path_buf(), zoom, cache: HashMap::new() })
+    }
+
+    fn world_pixel(&mut self, x: i64, y: i64) -> Result<[u8; 3], DataError> {
+        let n = i64::from(TILE_SIZE);
+        let count = 1i64 << self.zoom;
+        let (tx, ty) = (x.div_euclid(n).rem_euclid(count) as u32, y.div_euclid(n).clamp(0, count - 1) as u32);
+        if !self.cache.contains_key(&(tx, ty)) {
+            if self.cache.len() > 256 {
+                self.cache.clear();
+            }
+            let path = self.root.join(format!("{}/{tx}/{ty}.png", self.zoom));
+            if !path.exists() {
+                return Err(DataError::file(&path, "missing XYZ tile (the search area reaches beyond the tiles on disk)"));
+            }
+            let img = load_png(&path)?;
+            if (img.width(), img.height()) != (TILE_SIZE, TILE_SIZE) {
+                return Err(DataError::file(&path, format!("XYZ tiles are {TILE_SIZE}×{TILE_SIZE}, this is {}×{}", img.width(), img.height())));
+            }
+            self.cache.insert((tx, ty), img);
+        }
+        let img = &self.cache[&(tx, ty)];
+        Ok(img.get_pixel(x.rem_euclid(n) as u32, y.clamp(0, count * n - 1).rem_euclid(n) as u32).0)
+    }
+}
+
+impl SatelliteSource for XyzTiles {
+    fn describe(&self) -> String {
+        format!("xyz:{} (zoom {})", self.root.display(), self.zoom)
+    }
+
+    fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError> {
+        let zoom = self.zoom;
+        render(grid, tile, px, |p| {
+            let w = to_world_pixel(p, zoom).map_err(|g| DataError::file(Path::new("xyz"), g.to_string()))?;
+            // Bilinear across tile borders, pixel centres at +0.5.
+            let (x, y) = (w.x - 0.5, w.y - 0.5);
+            let (x0, y0) = (x.floor() as i64, y.floor() as i64);
+            let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
+            let (a, b, c, d) = (self.world_pixel(x0, y0)?, self.world_pixel(x0 + 1, y0)?, self.world_pixel(x0, y0 + 1)?, self.world_pixel(x0 + 1, y0 + 1)?);
+            Ok(Some(std::array::from_fn(|i| {
+                let (a, b, c, d) = (f32::from(a[i]), f32::from(b[i]), f32::from(c[i]), f32::from(d[i]));
+                let top = a + (b - a) * fx;
+                (top + (c + (d - c) * fx - top) * fy).round() as u8
+            })))
+        })
+    }
+}
+
+/// A GeoTIFF orthophoto.
+pub struct GeoTiffSource {
+    pub tiff: GeoTiff,
+}
+
+impl SatelliteSource for GeoTiffSource {
+    fn describe(&self) -> String {
+        format!("geotiff:{} (EPSG:{}, {}×{} px)", self.tiff.path.display(), self.tiff.crs.epsg(), self.tiff.width, self.tiff.height)
+    }
+
+    fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError> {
+        let t = &self.tiff;
+        render(grid, tile, px, |p| {
+            let (x, y) = t.crs.forward(p);
+            let (col, row) = t.pixel_of(x, y);
+            let inside = col >= -0.5 && row >= -0.5 && col < t.width as f64 - 0.5 && row < t.height as f64 - 0.5;
+            Ok(inside.then(|| t.sample(col, row)))
+        })
+    }
+}
