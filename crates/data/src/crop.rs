@@ -6,7 +6,13 @@ use image::RgbImage;
 /// camera heading `heading_deg` with horizontal FOV `fov_deg`: columns
 /// centred on W/2 + W·ψ/360 (mod W), half-width W·fov/720, all rows,
 /// resampled to `out_w × out_h` (`DESIGN.md` §2).
-pub fn panorama(pano: &RgbImage, heading_deg: f64, fov_deg: f64, out_w: u32, out_h: u32) -> RgbImage {
+pub fn panorama(
+    pano: &RgbImage,
+    heading_deg: f64,
+    fov_deg: f64,
+    out_w: u32,
+    out_h: u32,
+) -> RgbImage {
     let (w, h) = (f64::from(pano.width()), f64::from(pano.height()));
     let centre = w / 2.0 + w * heading_deg / 360.0;
     let half = w * fov_deg.clamp(1.0, 360.0) / 720.0;
@@ -62,10 +68,17 @@ mod tests {
         // Column c of a 360-px panorama has azimuth c − 180; paint east (90°) red.
         let mut pano = RgbImage::new(360, 10);
         for (x, _, p) in pano.enumerate_pixels_mut() {
-            p.0 = if (265..=275).contains(&x) { [255, 0, 0] } else { [0, 0, 255] };
+            p.0 = if (265..=275).contains(&x) {
+                [255, 0, 0]
+            } else {
+                [0, 0, 255]
+            };
         }
         let east = panorama(&pano, 90.0, 10.0, 10, 5);
-        assert!(east.pixels().all(|p| p.0[0] > 200), "heading 90° sees the east columns");
+        assert!(
+            east.pixels().all(|p| p.0[0] > 200),
+            "heading 90° sees the east columns"
+        );
         let north = panorama(&pano, 0.0, 60.0, 10, 5);
         assert!(north.pixels().all(|p| p.0[2] > 200));
         // Wrap-around: heading 180° straddles the seam.

@@ -33,15 +33,23 @@ impl GeoTiff {
     pub fn open(path: &Path) -> Result<Self, DataError> {
         let err = |why: String| DataError::file(path, why);
         let file = std::fs::File::open(path).map_err(DataError::io(path))?;
-        let mut dec = Decoder::new(std::io::BufReader::new(file)).map_err(|e| err(format!("not a readable TIFF: {e}")))?;
+        let mut dec = Decoder::new(std::io::BufReader::new(file))
+            .map_err(|e| err(format!("not a readable TIFF: {e}")))?;
         let (w, h) = dec.dimensions().map_err(|e| err(e.to_string()))?;
         let colour = dec.colortype().map_err(|e| err(e.to_string()))?;
         let bands = match colour {
             tiff::ColorType::Gray(8) => 1,
             tiff::ColorType::RGB(8) | tiff::ColorType::YCbCr(8) => 3,
             tiff::ColorType::RGBA(8) => 4,
-            tiff::ColorType::Multiband { bit_depth: 8, num_samples } => usize::from(num_samples),
-            other => return Err(err(format!("unsupported pixel type {other:?} (8-bit gray, RGB, RGBA or multiband are)"))),
+            tiff::ColorType::Multiband {
+                bit_depth: 8,
+                num_samples,
+            } => usize::from(num_samples),
+            other => {
+                return Err(err(format!(
+                    "unsupported pixel type {other:?} (8-bit gray, RGB, RGBA or multiband are)"
+                )))
+            }
         };
         let tag_f64 = |dec: &mut Decoder<_>, tag: Tag, what: &str| -> Result<Vec<f64>, DataError> {
             match dec.find_tag(tag).map_err(|e| err(format!("{what}: {e}")))? {
@@ -54,48 +62,99 @@ impl GeoTiff {
         if scale.len() < 2 || tie.len() < 6 {
             return Err(err("ModelPixelScale or ModelTiepoint is too short".into()));
         }
-        let keys: Vec<u16> = match dec.find_tag(Tag::GeoKeyDirectoryTag).map_err(|e| err(e.to_string()))? {
-            Some(v) => v.into_u16_vec().map_err(|e| err(format!("GeoKeyDirectory: {e}")))?,
+        let keys: Vec<u16> = match dec
+            .find_tag(Tag::GeoKeyDirectoryTag)
+            .map_err(|e| err(e.to_string()))?
+        {
+            Some(v) => v
+                .into_u16_vec()
+                .map_err(|e| err(format!("GeoKeyDirectory: {e}")))?,
             None => return Err(err("no GeoKeyDirectory tag: not a GeoTIFF".into())),
         };
-        let key = |id: u16| keys.get(4..).unwrap_or(&[]).chunks_exact(4).find(|k| k[0] == id && k[1] == 0).map(|k| k[3]);
+        let key = |id: u16| {
+            keys.get(4..)
+                .unwrap_or(&[])
+                .chunks_exact(4)
+                .find(|k| k[0] == id && k[1] == 0)
+                .map(|k| k[3])
+        };
         let code = match key(GEO_KEY_MODEL_TYPE) {
             Some(2) => key(GEO_KEY_GEOGRAPHIC_TYPE).unwrap_or(4326),
-            _ => key(GEO_KEY_PROJECTED_TYPE).ok_or_else(|| err("the GeoKey directory names no projected CRS".into()))?,
+            _ => key(GEO_KEY_PROJECTED_TYPE)
+                .ok_or_else(|| err("the GeoKey directory names no projected CRS".into()))?,
         };
-        let crs = Crs::from_epsg(u32::from(code)).ok_or_else(|| err(format!("EPSG:{code} is not supported (3857, 4326 and UTM 326xx/327xx are)")))?;
+        let crs = Crs::from_epsg(u32::from(code)).ok_or_else(|| {
+            err(format!(
+                "EPSG:{code} is not supported (3857, 4326 and UTM 326xx/327xx are)"
+            ))
+        })?;
         // PixelIsPoint ties the point to a pixel centre; PixelIsArea to its corner.
-        let half = if key(GEO_KEY_RASTER_TYPE) == Some(2) { 0.5 } else { 0.0 };
+        let half = if key(GEO_KEY_RASTER_TYPE) == Some(2) {
+            0.5
+        } else {
+            0.0
+        };
         let pixel_size = (scale[0], scale[1]);
-        let origin = (tie[3] - (tie[0] + half) * pixel_size.0, tie[4] + (tie[1] + half) * pixel_size.1);
-        let compression = dec.find_tag_unsigned::<u16>(Tag::Compression).map_err(|e| err(e.to_string()))?.unwrap_or(1);
+        let origin = (
+            tie[3] - (tie[0] + half) * pixel_size.0,
+            tie[4] + (tie[1] + half) * pixel_size.1,
+        );
+        let compression = dec
+            .find_tag_unsigned::<u16>(Tag::Compression)
+            .map_err(|e| err(e.to_string()))?
+            .unwrap_or(1);
         let samples = if compression == 7 && bands == 3 {
             // JPEG: decoded here with libjpeg's colour conversion and fancy
             // chroma upsampling, as GDAL does (the `tiff` crate's decoder
             // returns raw YCbCr with other upsampling).
             read_jpeg_chunks(&mut dec, width_height(w, h)).map_err(err)?
         } else {
-            match dec.read_image().map_err(|e| err(format!("decoding the image failed: {e}")))? {
+            match dec
+                .read_image()
+                .map_err(|e| err(format!("decoding the image failed: {e}")))?
+            {
                 DecodingResult::U8(v) => v,
                 _ => return Err(err("only 8-bit samples are supported".into())),
             }
         };
         let (width, height) = (w as usize, h as usize);
         if samples.len() != width * height * bands {
-            return Err(err(format!("decoded {} samples, expected {}", samples.len(), width * height * bands)));
+            return Err(err(format!(
+                "decoded {} samples, expected {}",
+                samples.len(),
+                width * height * bands
+            )));
         }
-        Ok(Self { path: path.to_path_buf(), width, height, samples, bands, crs, origin, pixel_size })
+        Ok(Self {
+            path: path.to_path_buf(),
+            width,
+            height,
+            samples,
+            bands,
+            crs,
+            origin,
+            pixel_size,
+        })
     }
 
     /// CRS coordinates of the outer corners: (top-left, bottom-right).
     pub fn corners(&self) -> ((f64, f64), (f64, f64)) {
         let (x0, y0) = self.origin;
-        ((x0, y0), (x0 + self.width as f64 * self.pixel_size.0, y0 - self.height as f64 * self.pixel_size.1))
+        (
+            (x0, y0),
+            (
+                x0 + self.width as f64 * self.pixel_size.0,
+                y0 - self.height as f64 * self.pixel_size.1,
+            ),
+        )
     }
 
     /// Fractional pixel (column, row) of CRS coordinates, pixel centres at integers.
     pub fn pixel_of(&self, x: f64, y: f64) -> (f64, f64) {
-        ((x - self.origin.0) / self.pixel_size.0 - 0.5, (self.origin.1 - y) / self.pixel_size.1 - 0.5)
+        (
+            (x - self.origin.0) / self.pixel_size.0 - 0.5,
+            (self.origin.1 - y) / self.pixel_size.1 - 0.5,
+        )
     }
 
     /// RGB of pixel (col, row) (gray is repeated; extra bands are ignored).
@@ -115,7 +174,12 @@ impl GeoTiff {
         let cl = |v: f64, n: usize| (v.max(0.0) as usize).min(n - 1);
         let (a, b) = (cl(c0, self.width), cl(c0 + 1.0, self.width));
         let (c, d) = (cl(r0, self.height), cl(r0 + 1.0, self.height));
-        let (p, q, r, s) = (self.rgb(a, c), self.rgb(b, c), self.rgb(a, d), self.rgb(b, d));
+        let (p, q, r, s) = (
+            self.rgb(a, c),
+            self.rgb(b, c),
+            self.rgb(a, d),
+            self.rgb(b, d),
+        );
         std::array::from_fn(|i| {
             let top = f64::from(p[i]) + (f64::from(q[i]) - f64::from(p[i])) * fx;
             let bottom = f64::from(r[i]) + (f64::from(s[i]) - f64::from(r[i])) * fx;
@@ -129,18 +193,41 @@ fn width_height(w: u32, h: u32) -> (usize, usize) {
 }
 
 /// Decodes every JPEG tile or strip of the current image into RGB.
-fn read_jpeg_chunks<R: std::io::Read + std::io::Seek>(dec: &mut Decoder<R>, (width, height): (usize, usize)) -> Result<Vec<u8>, String> {
+fn read_jpeg_chunks<R: std::io::Read + std::io::Seek>(
+    dec: &mut Decoder<R>,
+    (width, height): (usize, usize),
+) -> Result<Vec<u8>, String> {
     let tag_vec = |dec: &mut Decoder<R>, tag: Tag| -> Result<Option<Vec<u64>>, String> {
-        dec.find_tag_unsigned_vec::<u64>(tag).map_err(|e| format!("{tag:?}: {e}"))
+        dec.find_tag_unsigned_vec::<u64>(tag)
+            .map_err(|e| format!("{tag:?}: {e}"))
     };
     let tiled = tag_vec(dec, Tag::TileOffsets)?.is_some();
     let (offsets, counts, cw, ch) = if tiled {
-        let cw = dec.find_tag_unsigned::<u32>(Tag::TileWidth).map_err(|e| e.to_string())?.ok_or("no TileWidth")? as usize;
-        let chh = dec.find_tag_unsigned::<u32>(Tag::TileLength).map_err(|e| e.to_string())?.ok_or("no TileLength")? as usize;
-        (tag_vec(dec, Tag::TileOffsets)?.unwrap_or_default(), tag_vec(dec, Tag::TileByteCounts)?.ok_or("no TileByteCounts")?, cw, chh)
+        let cw = dec
+            .find_tag_unsigned::<u32>(Tag::TileWidth)
+            .map_err(|e| e.to_string())?
+            .ok_or("no TileWidth")? as usize;
+        let chh = dec
+            .find_tag_unsigned::<u32>(Tag::TileLength)
+            .map_err(|e| e.to_string())?
+            .ok_or("no TileLength")? as usize;
+        (
+            tag_vec(dec, Tag::TileOffsets)?.unwrap_or_default(),
+            tag_vec(dec, Tag::TileByteCounts)?.ok_or("no TileByteCounts")?,
+            cw,
+            chh,
+        )
     } else {
-        let rows = dec.find_tag_unsigned::<u32>(Tag::RowsPerStrip).map_err(|e| e.to_string())?.map_or(height, |r| r as usize);
-        (tag_vec(dec, Tag::StripOffsets)?.ok_or("no StripOffsets")?, tag_vec(dec, Tag::StripByteCounts)?.ok_or("no StripByteCounts")?, width, rows.min(height))
+        let rows = dec
+            .find_tag_unsigned::<u32>(Tag::RowsPerStrip)
+            .map_err(|e| e.to_string())?
+            .map_or(height, |r| r as usize);
+        (
+            tag_vec(dec, Tag::StripOffsets)?.ok_or("no StripOffsets")?,
+            tag_vec(dec, Tag::StripByteCounts)?.ok_or("no StripByteCounts")?,
+            width,
+            rows.min(height),
+        )
     };
     let tables = match dec.find_tag(Tag::JPEGTables).map_err(|e| e.to_string())? {
         Some(v) => v.into_u8_vec().map_err(|e| format!("JPEGTables: {e}"))?,
@@ -148,23 +235,43 @@ fn read_jpeg_chunks<R: std::io::Read + std::io::Seek>(dec: &mut Decoder<R>, (wid
     };
     let across = width.div_ceil(cw);
     if offsets.len() != counts.len() || offsets.len() < across * height.div_ceil(ch) {
-        return Err(format!("{} chunk offsets and {} byte counts for a {width}×{height} image", offsets.len(), counts.len()));
+        return Err(format!(
+            "{} chunk offsets and {} byte counts for a {width}×{height} image",
+            offsets.len(),
+            counts.len()
+        ));
     }
     let mut out = vec![0u8; width * height * 3];
-    for (k, (&off, &len)) in offsets.iter().zip(&counts).enumerate().take(across * height.div_ceil(ch)) {
+    for (k, (&off, &len)) in offsets
+        .iter()
+        .zip(&counts)
+        .enumerate()
+        .take(across * height.div_ceil(ch))
+    {
         let reader = dec.inner();
         let mut chunk = vec![0u8; len as usize];
-        reader.seek(std::io::SeekFrom::Start(off)).map_err(|e| format!("chunk {k}: {e}"))?;
-        reader.read_exact(&mut chunk).map_err(|e| format!("chunk {k} (offset {off}, {len} bytes): {e}"))?;
+        reader
+            .seek(std::io::SeekFrom::Start(off))
+            .map_err(|e| format!("chunk {k}: {e}"))?;
+        reader
+            .read_exact(&mut chunk)
+            .map_err(|e| format!("chunk {k} (offset {off}, {len} bytes): {e}"))?;
         // The shared tables (less their EOI) come before the chunk (less its SOI).
-        let stream = if tables.len() > 4 && chunk.len() > 2 { [&tables[..tables.len() - 2], &chunk[2..]].concat() } else { chunk };
+        let stream = if tables.len() > 4 && chunk.len() > 2 {
+            [&tables[..tables.len() - 2], &chunk[2..]].concat()
+        } else {
+            chunk
+        };
         let mut jd = jpeg_decoder::Decoder::new(std::io::Cursor::new(stream));
         jd.set_color_transform(jpeg_decoder::ColorTransform::YCbCr);
         let pixels = jd.decode().map_err(|e| format!("JPEG chunk {k}: {e}"))?;
         let info = jd.info().ok_or(format!("JPEG chunk {k}: no header"))?;
         let (tw, th) = (usize::from(info.width), usize::from(info.height));
         if pixels.len() != tw * th * 3 {
-            return Err(format!("JPEG chunk {k}: {} bytes for {tw}×{th} RGB", pixels.len()));
+            return Err(format!(
+                "JPEG chunk {k}: {} bytes for {tw}×{th} RGB",
+                pixels.len()
+            ));
         }
         let (x0, y0) = ((k % across) * cw, (k / across) * ch);
         for r in 0..th.min(height.saturating_sub(y0)) {

@@ -14,8 +14,36 @@ use std::path::{Path, PathBuf};
 
 /// The 30 oxts fields, in order.
 pub const OXTS_FIELDS: [&str; 30] = [
-    "lat", "lon", "alt", "roll", "pitch", "yaw", "vn", "ve", "vf", "vl", "vu", "ax", "ay", "az", "af", "al", "au", "wx", "wy", "wz", "wf", "wl", "wu",
-    "pos_accuracy", "vel_accuracy", "navstat", "numsats", "posmode", "velmode", "orimode",
+    "lat",
+    "lon",
+    "alt",
+    "roll",
+    "pitch",
+    "yaw",
+    "vn",
+    "ve",
+    "vf",
+    "vl",
+    "vu",
+    "ax",
+    "ay",
+    "az",
+    "af",
+    "al",
+    "au",
+    "wx",
+    "wy",
+    "wz",
+    "wf",
+    "wl",
+    "wu",
+    "pos_accuracy",
+    "vel_accuracy",
+    "navstat",
+    "numsats",
+    "posmode",
+    "velmode",
+    "orimode",
 ];
 
 /// One oxts record.
@@ -37,26 +65,44 @@ impl Oxts {
 
 /// Parses one oxts file's text.
 pub fn parse_oxts(text: &str, path: &Path) -> Result<Oxts, DataError> {
-    let (n, line) = lines(text).next().ok_or_else(|| DataError::file(path, "empty oxts file"))?;
+    let (n, line) = lines(text)
+        .next()
+        .ok_or_else(|| DataError::file(path, "empty oxts file"))?;
     let tokens: Vec<&str> = line.split_whitespace().collect();
     if tokens.len() != 30 {
-        return Err(DataError::line(path, n, format!("an oxts line has 30 values, this one has {}", tokens.len())));
+        return Err(DataError::line(
+            path,
+            n,
+            format!("an oxts line has 30 values, this one has {}", tokens.len()),
+        ));
     }
     let mut values = [0.0; 30];
     for (k, t) in tokens.iter().enumerate() {
         values[k] = number(path, n, OXTS_FIELDS[k], t)?;
     }
-    let position = LatLon::new(values[0], values[1]).map_err(|e| DataError::field(path, n, "lat/lon", e.to_string()))?;
-    Ok(Oxts { position, alt: values[2], yaw: values[5], values })
+    let position = LatLon::new(values[0], values[1])
+        .map_err(|e| DataError::field(path, n, "lat/lon", e.to_string()))?;
+    Ok(Oxts {
+        position,
+        alt: values[2],
+        yaw: values[5],
+        values,
+    })
 }
 
 /// `YYYY-MM-DD HH:MM:SS.nnnnnnnnn` → seconds since midnight (the date is
 /// checked for form; drives do not cross midnight in KITTI raw).
 pub fn parse_timestamp(text: &str, path: &Path, line: usize) -> Result<f64, DataError> {
     let bad = |why: &str| DataError::field(path, line, "timestamp", format!("{text:?}: {why}"));
-    let (date, time) = text.trim().split_once(' ').ok_or_else(|| bad("expected YYYY-MM-DD HH:MM:SS.nnnnnnnnn"))?;
+    let (date, time) = text
+        .trim()
+        .split_once(' ')
+        .ok_or_else(|| bad("expected YYYY-MM-DD HH:MM:SS.nnnnnnnnn"))?;
     let d: Vec<&str> = date.split('-').collect();
-    if d.len() != 3 || d.iter().any(|p| p.is_empty() || !p.bytes().all(|b| b.is_ascii_digit())) {
+    if d.len() != 3
+        || d.iter()
+            .any(|p| p.is_empty() || !p.bytes().all(|b| b.is_ascii_digit()))
+    {
         return Err(bad("date is not YYYY-MM-DD"));
     }
     let t: Vec<&str> = time.split(':').collect();
@@ -107,9 +153,14 @@ pub fn read_drive(drive: &Path) -> Result<KittiDrive, DataError> {
     }
     let ts_path = drive.join("oxts").join("timestamps.txt");
     let ts_text = read_text(&ts_path)?;
-    let times: Vec<f64> = lines(&ts_text).map(|(n, l)| parse_timestamp(l, &ts_path, n)).collect::<Result<_, _>>()?;
+    let times: Vec<f64> = lines(&ts_text)
+        .map(|(n, l)| parse_timestamp(l, &ts_path, n))
+        .collect::<Result<_, _>>()?;
     if times.len() != files.len() {
-        return Err(DataError::file(&ts_path, format!("{} timestamps for {} oxts files", times.len(), files.len())));
+        return Err(DataError::file(
+            &ts_path,
+            format!("{} timestamps for {} oxts files", times.len(), files.len()),
+        ));
     }
     let mut frames = Vec::with_capacity(files.len());
     let mut origin = None;
@@ -117,11 +168,30 @@ pub fn read_drive(drive: &Path) -> Result<KittiDrive, DataError> {
         let oxts = parse_oxts(&read_text(f)?, f)?;
         let frame = *origin.get_or_insert_with(|| LocalFrame::new(oxts.position));
         let position = frame.to_enu(oxts.position);
-        let odometry = frames.last().map_or(Enu::new(0.0, 0.0), |p: &KittiFrame| Enu::new(position.x - p.position.x, position.y - p.position.y));
-        let stem = f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-        frames.push(KittiFrame { index: i, time: times[i], oxts, position, heading: oxts.heading(), odometry, image: drive.join("image_02").join("data").join(format!("{stem}.png")) });
+        let odometry = frames.last().map_or(Enu::new(0.0, 0.0), |p: &KittiFrame| {
+            Enu::new(position.x - p.position.x, position.y - p.position.y)
+        });
+        let stem = f
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        frames.push(KittiFrame {
+            index: i,
+            time: times[i],
+            oxts,
+            position,
+            heading: oxts.heading(),
+            odometry,
+            image: drive
+                .join("image_02")
+                .join("data")
+                .join(format!("{stem}.png")),
+        });
     }
-    Ok(KittiDrive { frame: origin.expect("at least one frame"), frames })
+    Ok(KittiDrive {
+        frame: origin.expect("at least one frame"),
+        frames,
+    })
 }
 
 /// Focal length and principal point (pixels) of a rectified camera from
@@ -133,7 +203,11 @@ pub fn read_intrinsics(calib: &Path, camera: u8) -> Result<(f64, f64), DataError
         if let Some(rest) = l.strip_prefix(&key) {
             let v: Vec<&str> = rest.split_whitespace().collect();
             if v.len() != 12 {
-                return Err(DataError::line(calib, n, format!("{key} has {} values, not 12", v.len())));
+                return Err(DataError::line(
+                    calib,
+                    n,
+                    format!("{key} has {} values, not 12", v.len()),
+                ));
             }
             return Ok((number(calib, n, &key, v[0])?, number(calib, n, &key, v[2])?));
         }
@@ -153,13 +227,23 @@ mod tests {
         vals[5] = "1.5707963267948966";
         let o = parse_oxts(&vals.join(" "), Path::new("0000000000.txt")).unwrap();
         assert!(o.heading().abs() < 1e-12, "yaw π/2 (north) is azimuth 0");
-        let e = parse_oxts(&vals[..29].join(" "), Path::new("0000000001.txt")).unwrap_err().to_string();
-        assert!(e.contains("0000000001.txt:1") && e.contains("30 values"), "{e}");
+        let e = parse_oxts(&vals[..29].join(" "), Path::new("0000000001.txt"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("0000000001.txt:1") && e.contains("30 values"),
+            "{e}"
+        );
         vals[7] = "fast";
-        let e = parse_oxts(&vals.join(" "), Path::new("x.txt")).unwrap_err().to_string();
+        let e = parse_oxts(&vals.join(" "), Path::new("x.txt"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("`ve`") && e.contains("fast"), "{e}");
         let t = parse_timestamp("2011-09-30 12:40:03.123456789", Path::new("t"), 1).unwrap();
         assert!((t - (12.0 * 3600.0 + 40.0 * 60.0 + 3.123456789)).abs() < 1e-9);
-        assert!(parse_timestamp("2011-09-30T12:40:03", Path::new("t"), 4).unwrap_err().to_string().contains("t:4"));
+        assert!(parse_timestamp("2011-09-30T12:40:03", Path::new("t"), 4)
+            .unwrap_err()
+            .to_string()
+            .contains("t:4"));
     }
 }

@@ -30,21 +30,47 @@ pub fn read(csv: &Path) -> Result<Vec<SequenceRow>, DataError> {
 /// Parses the CSV text; `path` names it in errors and anchors image paths.
 pub fn parse(text: &str, path: &Path) -> Result<Vec<SequenceRow>, DataError> {
     let mut rows = lines(text);
-    let (hline, header) = rows.next().ok_or_else(|| DataError::file(path, "empty file: expected a header line"))?;
+    let (hline, header) = rows
+        .next()
+        .ok_or_else(|| DataError::file(path, "empty file: expected a header line"))?;
     let names: Vec<&str> = header.split(',').map(str::trim).collect();
     let col = |name: &str| names.iter().position(|n| *n == name);
-    let need = |name: &str| col(name).ok_or_else(|| DataError::line(path, hline, format!("the header has no `{name}` column (found: {})", names.join(", "))));
-    let (ct, ci, clat, clon) = (need("timestamp")?, need("image")?, need("lat")?, need("lon")?);
+    let need = |name: &str| {
+        col(name).ok_or_else(|| {
+            DataError::line(
+                path,
+                hline,
+                format!(
+                    "the header has no `{name}` column (found: {})",
+                    names.join(", ")
+                ),
+            )
+        })
+    };
+    let (ct, ci, clat, clon) = (
+        need("timestamp")?,
+        need("image")?,
+        need("lat")?,
+        need("lon")?,
+    );
     let (ch, ce, cn) = (col("heading"), col("odom_east"), col("odom_north"));
     if ce.is_some() != cn.is_some() {
-        return Err(DataError::line(path, hline, "odom_east and odom_north come together"));
+        return Err(DataError::line(
+            path,
+            hline,
+            "odom_east and odom_north come together",
+        ));
     }
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut out = Vec::new();
     for (n, l) in rows {
         let v: Vec<&str> = l.split(',').map(str::trim).collect();
         if v.len() != names.len() {
-            return Err(DataError::line(path, n, format!("{} fields, the header has {}", v.len(), names.len())));
+            return Err(DataError::line(
+                path,
+                n,
+                format!("{} fields, the header has {}", v.len(), names.len()),
+            ));
         }
         let opt = |c: Option<usize>, name: &str| -> Result<Option<f64>, DataError> {
             match c {
@@ -54,14 +80,22 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<SequenceRow>, DataError> {
         };
         let lat = number(path, n, "lat", v[clat])?;
         let lon = number(path, n, "lon", v[clon])?;
-        let position = LatLon::new(lat, lon).map_err(|e| DataError::field(path, n, "lat/lon", e.to_string()))?;
+        let position = LatLon::new(lat, lon)
+            .map_err(|e| DataError::field(path, n, "lat/lon", e.to_string()))?;
         if v[ci].is_empty() {
             return Err(DataError::field(path, n, "image", "empty"));
         }
         let odometry = match (opt(ce, "odom_east")?, opt(cn, "odom_north")?) {
             (Some(e), Some(nn)) => Some(Enu::new(e, nn)),
             (None, None) => None,
-            _ => return Err(DataError::field(path, n, "odom_east/odom_north", "give both or neither")),
+            _ => {
+                return Err(DataError::field(
+                    path,
+                    n,
+                    "odom_east/odom_north",
+                    "give both or neither",
+                ))
+            }
         };
         out.push(SequenceRow {
             line: n,
@@ -87,13 +121,22 @@ mod tests {
         assert_eq!(rows[0].heading_deg, None);
         assert_eq!(rows[1].heading_deg, Some(90.0));
         assert_eq!(rows[1].image, Path::new("/data/run/b.png"));
-        let e = parse("timestamp,image,lat,lon\n0,a.png,42.36,west\n", p).unwrap_err().to_string();
-        assert!(e.contains("sequence.csv:2") && e.contains("`lon`") && e.contains("west"), "{e}");
+        let e = parse("timestamp,image,lat,lon\n0,a.png,42.36,west\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("sequence.csv:2") && e.contains("`lon`") && e.contains("west"),
+            "{e}"
+        );
         let e = parse("time,image,lat,lon\n", p).unwrap_err().to_string();
         assert!(e.contains(":1") && e.contains("timestamp"), "{e}");
-        let e = parse("timestamp,image,lat,lon\n0,a.png,42.36\n", p).unwrap_err().to_string();
+        let e = parse("timestamp,image,lat,lon\n0,a.png,42.36\n", p)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains(":2") && e.contains("3 fields"), "{e}");
-        let e = parse("timestamp,image,lat,lon\n0,a.png,142.36,1\n", p).unwrap_err().to_string();
+        let e = parse("timestamp,image,lat,lon\n0,a.png,142.36,1\n", p)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("lat/lon"), "{e}");
         assert!(parse("", p).is_err());
     }

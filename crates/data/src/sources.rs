@@ -26,7 +26,12 @@ pub trait SatelliteSource {
 
 /// Fills a tile image by sampling a function of latitude/longitude; `None`
 /// leaves a pixel black.
-pub fn render(grid: &TileGrid, tile: TileId, px: u32, mut sample: impl FnMut(LatLon) -> Result<Option<[u8; 3]>, DataError>) -> Result<RgbImage, DataError> {
+pub fn render(
+    grid: &TileGrid,
+    tile: TileId,
+    px: u32,
+    mut sample: impl FnMut(LatLon) -> Result<Option<[u8; 3]>, DataError>,
+) -> Result<RgbImage, DataError> {
     let c = grid.centre(tile);
     let h = grid.tile_side() / 2.0;
     let f = grid.frame();
@@ -37,8 +42,13 @@ pub fn render(grid: &TileGrid, tile: TileId, px: u32, mut sample: impl FnMut(Lat
         let v = (f64::from(r) + 0.5) / f64::from(px);
         for col in 0..px {
             let u = (f64::from(col) + 0.5) / f64::from(px);
-            let lerp = |a: f64, b: f64, c: f64, d: f64| (a * (1.0 - u) + b * u) * (1.0 - v) + (c * (1.0 - u) + d * u) * v;
-            let p = LatLon { lat: lerp(nw.lat, ne.lat, sw.lat, se.lat), lon: lerp(nw.lon, ne.lon, sw.lon, se.lon) };
+            let lerp = |a: f64, b: f64, c: f64, d: f64| {
+                (a * (1.0 - u) + b * u) * (1.0 - v) + (c * (1.0 - u) + d * u) * v
+            };
+            let p = LatLon {
+                lat: lerp(nw.lat, ne.lat, sw.lat, se.lat),
+                lon: lerp(nw.lon, ne.lon, sw.lon, se.lon),
+            };
             if let Some(rgb) = sample(p)? {
                 img.put_pixel(col, r, image::Rgb(rgb));
             }
@@ -48,7 +58,12 @@ pub fn render(grid: &TileGrid, tile: TileId, px: u32, mut sample: impl FnMut(Lat
 }
 
 fn load_png(path: &Path) -> Result<RgbImage, DataError> {
-    Ok(image::open(path).map_err(|source| DataError::Image { path: path.to_path_buf(), source })?.to_rgb8())
+    Ok(image::open(path)
+        .map_err(|source| DataError::Image {
+            path: path.to_path_buf(),
+            source,
+        })?
+        .to_rgb8())
 }
 
 /// A folder of VIGOR satellite images (`satellite_<lat>_<lon>.png`, 640 px
@@ -67,8 +82,10 @@ impl VigorTiles {
             let e = e.map_err(DataError::io(dir))?;
             let name = e.file_name().to_string_lossy().into_owned();
             if name.starts_with("satellite_") && name.ends_with(".png") {
-                let c = parse_satellite_name(&name).map_err(|why| DataError::file(&e.path(), why))?;
-                let w = to_world_pixel(c, 20).map_err(|g| DataError::file(&e.path(), g.to_string()))?;
+                let c =
+                    parse_satellite_name(&name).map_err(|why| DataError::file(&e.path(), why))?;
+                let w =
+                    to_world_pixel(c, 20).map_err(|g| DataError::file(&e.path(), g.to_string()))?;
                 images.push((e.path(), c, w));
             }
         }
@@ -76,7 +93,12 @@ impl VigorTiles {
         if images.is_empty() {
             return Err(DataError::file(dir, "no satellite_<lat>_<lon>.png images"));
         }
-        Ok(Self { dir: dir.to_path_buf(), zoom: 20, images, cache: HashMap::new() })
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            zoom: 20,
+            images,
+            cache: HashMap::new(),
+        })
     }
 
     /// Metres per pixel of these images at their latitude.
@@ -87,22 +109,36 @@ impl VigorTiles {
 
 impl SatelliteSource for VigorTiles {
     fn describe(&self) -> String {
-        format!("vigor:{} ({} images, zoom {})", self.dir.display(), self.images.len(), self.zoom)
+        format!(
+            "vigor:{} ({} images, zoom {})",
+            self.dir.display(),
+            self.images.len(),
+            self.zoom
+        )
     }
 
     fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError> {
         // Candidates: images whose centre is within a tile side + 640 px of the tile.
-        let centre = to_world_pixel(grid.centre_latlon(tile), self.zoom).map_err(|g| DataError::file(&self.dir, g.to_string()))?;
+        let centre = to_world_pixel(grid.centre_latlon(tile), self.zoom)
+            .map_err(|g| DataError::file(&self.dir, g.to_string()))?;
         let reach = 640.0 + grid.tile_side() / 0.05;
-        let near: Vec<usize> = (0..self.images.len()).filter(|&i| (self.images[i].2.x - centre.x).abs() < reach && (self.images[i].2.y - centre.y).abs() < reach).collect();
+        let near: Vec<usize> = (0..self.images.len())
+            .filter(|&i| {
+                (self.images[i].2.x - centre.x).abs() < reach
+                    && (self.images[i].2.y - centre.y).abs() < reach
+            })
+            .collect();
         let (images, cache, zoom) = (&self.images, &mut self.cache, self.zoom);
         render(grid, tile, px, |p| {
-            let w = to_world_pixel(p, zoom).map_err(|g| DataError::file(Path::new("."), g.to_string()))?;
+            let w = to_world_pixel(p, zoom)
+                .map_err(|g| DataError::file(Path::new("."), g.to_string()))?;
             // The image whose centre is nearest (in pixels) and that contains p.
             let best = near
                 .iter()
                 .copied()
-                .filter(|&i| (w.x - images[i].2.x).abs() < 320.0 && (w.y - images[i].2.y).abs() < 320.0)
+                .filter(|&i| {
+                    (w.x - images[i].2.x).abs() < 320.0 && (w.y - images[i].2.y).abs() < 320.0
+                })
                 .min_by(|&a, &b| {
                     let d = |i: usize| (w.x - images[i].2.x).abs().max((w.y - images[i].2.y).abs());
                     d(a).total_cmp(&d(b))
@@ -115,8 +151,14 @@ impl SatelliteSource for VigorTiles {
                 cache.insert(i, load_png(&images[i].0)?);
             }
             let img = &cache[&i];
-            let (sx, sy) = (f64::from(img.width()) / 640.0, f64::from(img.height()) / 640.0);
-            let (x, y) = ((w.x - images[i].2.x + 320.0) * sx - 0.5, (w.y - images[i].2.y + 320.0) * sy - 0.5);
+            let (sx, sy) = (
+                f64::from(img.width()) / 640.0,
+                f64::from(img.height()) / 640.0,
+            );
+            let (x, y) = (
+                (w.x - images[i].2.x + 320.0) * sx - 0.5,
+                (w.y - images[i].2.y + 320.0) * sy - 0.5,
+            );
             Ok(Some(bilinear(img, x, y, false)))
         })
     }
@@ -133,31 +175,56 @@ impl XyzTiles {
     pub fn open(root: &Path, zoom: u32) -> Result<Self, DataError> {
         let z = root.join(zoom.to_string());
         if !z.is_dir() {
-            return Err(DataError::file(&z, format!("no zoom-{zoom} folder in the XYZ tree")));
+            return Err(DataError::file(
+                &z,
+                format!("no zoom-{zoom} folder in the XYZ tree"),
+            ));
         }
-        Ok(Self { root: root.to_path_buf(), zoom, cache: HashMap::new() })
+        Ok(Self {
+            root: root.to_path_buf(),
+            zoom,
+            cache: HashMap::new(),
+        })
     }
 
     fn world_pixel(&mut self, x: i64, y: i64) -> Result<[u8; 3], DataError> {
         let n = i64::from(TILE_SIZE);
         let count = 1i64 << self.zoom;
-        let (tx, ty) = (x.div_euclid(n).rem_euclid(count) as u32, y.div_euclid(n).clamp(0, count - 1) as u32);
+        let (tx, ty) = (
+            x.div_euclid(n).rem_euclid(count) as u32,
+            y.div_euclid(n).clamp(0, count - 1) as u32,
+        );
         if !self.cache.contains_key(&(tx, ty)) {
             if self.cache.len() > 256 {
                 self.cache.clear();
             }
             let path = self.root.join(format!("{}/{tx}/{ty}.png", self.zoom));
             if !path.exists() {
-                return Err(DataError::file(&path, "missing XYZ tile (the search area reaches beyond the tiles on disk)"));
+                return Err(DataError::file(
+                    &path,
+                    "missing XYZ tile (the search area reaches beyond the tiles on disk)",
+                ));
             }
             let img = load_png(&path)?;
             if (img.width(), img.height()) != (TILE_SIZE, TILE_SIZE) {
-                return Err(DataError::file(&path, format!("XYZ tiles are {TILE_SIZE}×{TILE_SIZE}, this is {}×{}", img.width(), img.height())));
+                return Err(DataError::file(
+                    &path,
+                    format!(
+                        "XYZ tiles are {TILE_SIZE}×{TILE_SIZE}, this is {}×{}",
+                        img.width(),
+                        img.height()
+                    ),
+                ));
             }
             self.cache.insert((tx, ty), img);
         }
         let img = &self.cache[&(tx, ty)];
-        Ok(img.get_pixel(x.rem_euclid(n) as u32, y.clamp(0, count * n - 1).rem_euclid(n) as u32).0)
+        Ok(img
+            .get_pixel(
+                x.rem_euclid(n) as u32,
+                y.clamp(0, count * n - 1).rem_euclid(n) as u32,
+            )
+            .0)
     }
 }
 
@@ -169,14 +236,25 @@ impl SatelliteSource for XyzTiles {
     fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError> {
         let zoom = self.zoom;
         render(grid, tile, px, |p| {
-            let w = to_world_pixel(p, zoom).map_err(|g| DataError::file(Path::new("xyz"), g.to_string()))?;
+            let w = to_world_pixel(p, zoom)
+                .map_err(|g| DataError::file(Path::new("xyz"), g.to_string()))?;
             // Bilinear across tile borders, pixel centres at +0.5.
             let (x, y) = (w.x - 0.5, w.y - 0.5);
             let (x0, y0) = (x.floor() as i64, y.floor() as i64);
             let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-            let (a, b, c, d) = (self.world_pixel(x0, y0)?, self.world_pixel(x0 + 1, y0)?, self.world_pixel(x0, y0 + 1)?, self.world_pixel(x0 + 1, y0 + 1)?);
+            let (a, b, c, d) = (
+                self.world_pixel(x0, y0)?,
+                self.world_pixel(x0 + 1, y0)?,
+                self.world_pixel(x0, y0 + 1)?,
+                self.world_pixel(x0 + 1, y0 + 1)?,
+            );
             Ok(Some(std::array::from_fn(|i| {
-                let (a, b, c, d) = (f32::from(a[i]), f32::from(b[i]), f32::from(c[i]), f32::from(d[i]));
+                let (a, b, c, d) = (
+                    f32::from(a[i]),
+                    f32::from(b[i]),
+                    f32::from(c[i]),
+                    f32::from(d[i]),
+                );
                 let top = a + (b - a) * fx;
                 (top + (c + (d - c) * fx - top) * fy).round() as u8
             })))
@@ -191,7 +269,13 @@ pub struct GeoTiffSource {
 
 impl SatelliteSource for GeoTiffSource {
     fn describe(&self) -> String {
-        format!("geotiff:{} (EPSG:{}, {}×{} px)", self.tiff.path.display(), self.tiff.crs.epsg(), self.tiff.width, self.tiff.height)
+        format!(
+            "geotiff:{} (EPSG:{}, {}×{} px)",
+            self.tiff.path.display(),
+            self.tiff.crs.epsg(),
+            self.tiff.width,
+            self.tiff.height
+        )
     }
 
     fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError> {
@@ -199,7 +283,10 @@ impl SatelliteSource for GeoTiffSource {
         render(grid, tile, px, |p| {
             let (x, y) = t.crs.forward(p);
             let (col, row) = t.pixel_of(x, y);
-            let inside = col >= -0.5 && row >= -0.5 && col < t.width as f64 - 0.5 && row < t.height as f64 - 0.5;
+            let inside = col >= -0.5
+                && row >= -0.5
+                && col < t.width as f64 - 0.5
+                && row < t.height as f64 - 0.5;
             Ok(inside.then(|| t.sample(col, row)))
         })
     }

@@ -7,13 +7,22 @@ use serde_json::Value;
 use std::path::PathBuf;
 
 fn shared(name: &str) -> PathBuf {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/geotiff").join(name);
-    assert!(p.exists(), "missing shared data {} (the shared/ folder must sit beside the workspace)", p.display());
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/geotiff")
+        .join(name);
+    assert!(
+        p.exists(),
+        "missing shared data {} (the shared/ folder must sit beside the workspace)",
+        p.display()
+    );
     p
 }
 
 fn gdal() -> Value {
-    let p = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/geotiff_gdal.json");
+    let p = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/geotiff_gdal.json"
+    );
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
 
@@ -22,12 +31,28 @@ fn georeferencing_matches_gdal() {
     let g = gdal();
     for (name, f) in g["files"].as_object().unwrap() {
         let t = GeoTiff::open(&shared(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
-        assert_eq!((t.width as u64, t.height as u64), (f["width"].as_u64().unwrap(), f["height"].as_u64().unwrap()), "{name}");
-        assert_eq!(u64::from(t.crs.epsg()), f["epsg"].as_u64().unwrap(), "{name}");
+        assert_eq!(
+            (t.width as u64, t.height as u64),
+            (f["width"].as_u64().unwrap(), f["height"].as_u64().unwrap()),
+            "{name}"
+        );
+        assert_eq!(
+            u64::from(t.crs.epsg()),
+            f["epsg"].as_u64().unwrap(),
+            "{name}"
+        );
         let ((x0, y0), (x1, y1)) = t.corners();
         let want = |k: &str, i: usize| f[k][i].as_f64().unwrap();
-        for (got, exp) in [(x0, want("upper_left", 0)), (y0, want("upper_left", 1)), (x1, want("lower_right", 0)), (y1, want("lower_right", 1))] {
-            assert!((got - exp).abs() <= 0.01, "{name}: corner {got} vs GDAL {exp}");
+        for (got, exp) in [
+            (x0, want("upper_left", 0)),
+            (y0, want("upper_left", 1)),
+            (x1, want("lower_right", 0)),
+            (y1, want("lower_right", 1)),
+        ] {
+            assert!(
+                (got - exp).abs() <= 0.01,
+                "{name}: corner {got} vs GDAL {exp}"
+            );
         }
     }
     // cogeo.tif's corners in degrees, as GDAL prints them (README).
@@ -36,20 +61,32 @@ fn georeferencing_matches_gdal() {
     let ((x0, y0), _) = t.corners();
     let ul = t.crs.inverse(x0, y0);
     let dms = |d: f64, m: f64, s: f64| d + m / 60.0 + s / 3600.0;
-    assert!((ul.lon - dms(128.0, 39.0, 19.42)).abs() < 1e-5 && (ul.lat - dms(37.0, 40.0, 14.80)).abs() < 1e-5, "{ul:?}");
+    assert!(
+        (ul.lon - dms(128.0, 39.0, 19.42)).abs() < 1e-5
+            && (ul.lat - dms(37.0, 40.0, 14.80)).abs() < 1e-5,
+        "{ul:?}"
+    );
 }
 
 #[test]
 fn cogeo_pixels_match_gdals_decode() {
     let t = GeoTiff::open(&shared("cogeo.tif")).unwrap();
-    let reference = image::open(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/cogeo_gdal.png")).unwrap().to_rgb8();
-    assert_eq!((reference.width() as usize, reference.height() as usize), (t.width, t.height));
+    let reference = image::open(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/cogeo_gdal.png"
+    ))
+    .unwrap()
+    .to_rgb8();
+    assert_eq!(
+        (reference.width() as usize, reference.height() as usize),
+        (t.width, t.height)
+    );
     let mut worst = 0u8;
     let (mut off, mut within) = (0usize, 0usize);
     for (x, y, p) in reference.enumerate_pixels() {
         let ours = t.rgb(x as usize, y as usize);
-        for c in 0..3 {
-            let d = ours[c].abs_diff(p.0[c]);
+        for (o, g) in ours.iter().zip(p.0) {
+            let d = o.abs_diff(g);
             worst = worst.max(d);
             off += usize::from(d > 0);
             within += usize::from(d <= 2);
@@ -60,13 +97,18 @@ fn cogeo_pixels_match_gdals_decode() {
     // Issue #6 asks for ±2 everywhere; we are not there: our JPEG chroma
     // upsampling differs from GDAL's libjpeg at 16-px MCU borders (up to
     // ~13 levels in blue). What holds, and is asserted, is below.
-    assert!(within as f64 >= 0.99 * total as f64, "only {within} of {total} samples within ±2 of GDAL");
+    assert!(
+        within as f64 >= 0.99 * total as f64,
+        "only {within} of {total} samples within ±2 of GDAL"
+    );
     assert!(worst <= 16, "max difference {worst} levels");
 }
 
 #[test]
 fn a_damaged_tiff_is_a_clear_error() {
-    let err = GeoTiff::open(&shared("corrupt.tif")).err().expect("corrupt.tif must not decode").to_string();
+    let err = GeoTiff::open(&shared("corrupt.tif"))
+        .expect_err("corrupt.tif must not decode")
+        .to_string();
     assert!(err.contains("corrupt.tif"), "{err}");
     // Not a TIFF at all.
     let dir = tempfile::tempdir().unwrap();
