@@ -1,0 +1,9 @@
+//! Training the pose-aware Siamese network (`DESIGN.md` §5): examples
+//! drawn from the synthetic city ([`pairs`]), the soft-margin triplet and
+//! trinomial losses ([`loss`]), Fancy PCA colour augmentation
+//! ([`fancy_pca`]) and one optimization step ([`step`]).
+
+pub mod fancy_pca;
+pub mod loss;
+pub mod pairs;
+pub mod step;

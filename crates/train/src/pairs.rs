@@ -1,0 +1,111 @@
+//! Training examples from the synthetic city (`DESIGN.md` §5): a ground
+//! view at a pose on a road, its positive tile (centred within T/4 of the
+//! pose) and a semi-positive tile (containing the pose, off-centre), with
+//! the pose relative to each tile; negatives come from the other examples
+//! of a batch, seen at a random in-tile offset.
+
+use image::RgbImage;
+use rand::Rng;
+use rewag_geo::Enu;
+use rewag_world::layout::Surface;
+use rewag_world::{Camera, City, Condition};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PairConfig {
+    /// Tile side, metres.
+    pub tile_side: f64,
+    pub tile_px: u32,
+    /// Ground view [width, height].
+    pub ground_size: [u32; 2],
+    pub fov_deg: f64,
+    /// Conditions the ground views are drawn in, uniformly.
+    pub conditions: Vec<Condition>,
+}
+
+impl Default for PairConfig {
+    fn default() -> Self {
+        Self {
+            tile_side: 60.0,
+            tile_px: 128,
+            ground_size: [128, 64],
+            fov_deg: 90.0,
+            conditions: vec![Condition::Sunny],
+        }
+    }
+}
+
+/// One training example.
+#[derive(Debug, Clone)]
+pub struct Example {
+    pub position: Enu,
+    /// Camera heading, radians clockwise from north.
+    pub heading: f64,
+    pub ground: RgbImage,
+    pub positive: RgbImage,
+    /// (pose − positive tile centre) / T.
+    pub positive_offset: [f64; 2],
+    pub semi: RgbImage,
+    pub semi_offset: [f64; 2],
+}
+
+fn on_road(s: Surface) -> bool {
+    matches!(
+        s,
+        Surface::Asphalt | Surface::LaneWhite | Surface::LaneYellow | Surface::Crosswalk
+    )
+}
+
+/// A random position on a road of the city, away from its edge.
+pub fn road_position(city: &City, rng: &mut impl Rng) -> Enu {
+    let h = city.config().size / 2.0 - 100.0;
+    loop {
+        let p = Enu::new(rng.random_range(-h..h), rng.random_range(-h..h));
+        if on_road(city.plan().surface(p)) {
+            return p;
+        }
+    }
+}
+
+/// Draws one example.
+pub fn example(city: &City, cfg: &PairConfig, rng: &mut impl Rng) -> Example {
+    let t = cfg.tile_side;
+    let position = road_position(city, rng);
+    let heading = rng.random_range(0.0..std::f64::consts::TAU);
+    let condition = cfg.conditions[rng.random_range(0..cfg.conditions.len().max(1))];
+    let cam = Camera::street(
+        position,
+        heading,
+        cfg.fov_deg,
+        cfg.ground_size[0],
+        cfg.ground_size[1],
+    );
+    let ground = city.view(&cam, condition);
+    let tile_at = |offset: [f64; 2]| {
+        let centre = Enu::new(position.x - offset[0] * t, position.y - offset[1] * t);
+        let view = rewag_world::OverheadView {
+            centre,
+            metres_per_pixel: t / f64::from(cfg.tile_px),
+            width: cfg.tile_px,
+            height: cfg.tile_px,
+        };
+        city.overhead(&view, Condition::Sunny)
+    };
+    let positive_offset = [rng.random_range(-0.25..0.25), rng.random_range(-0.25..0.25)];
+    let semi_offset = loop {
+        let o: [f64; 2] = [rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)];
+        if o[0].abs().max(o[1].abs()) > 0.25 {
+            break o;
+        }
+    };
+    Example {
+        position,
+        heading,
+        ground,
+        positive: tile_at(positive_offset),
+        positive_offset,
+        semi: tile_at(semi_offset),
+        semi_offset,
+    }
+}

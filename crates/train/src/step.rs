@@ -1,0 +1,109 @@
+//! One training step on a batch of examples.
+
+use crate::loss::{soft_margin_triplet, Trinomial};
+use crate::pairs::Example;
+use burn::tensor::{Tensor, TensorData};
+use rand::Rng;
+use rewag_net::{preprocess, Model};
+
+/// Which loss a step uses (the paper: triplet first, then trinomial).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Loss {
+    Triplet { alpha: f64 },
+    Trinomial(Trinomial),
+}
+
+/// Similarities of a batch: each ground view against its positive and
+/// semi-positive tile (at their true offsets) and against every other
+/// example's positive tile (at a random offset, as a particle in a wrong
+/// tile would be).
+pub struct BatchScores {
+    pub pos: Tensor<1>,
+    pub semi: Tensor<1>,
+    pub neg: Tensor<2>,
+}
+
+pub fn scores(model: &Model, batch: &[Example], rng: &mut impl Rng) -> BatchScores {
+    let c = &model.config;
+    let b = batch.len();
+    let device = &model.device;
+    let grounds: Vec<_> = batch.iter().map(|e| &e.ground).collect();
+    let tiles: Vec<_> = batch
+        .iter()
+        .map(|e| &e.positive)
+        .chain(batch.iter().map(|e| &e.semi))
+        .collect();
+    let sat = model.satellite(preprocess::batch(
+        &tiles,
+        c.sat_size,
+        c.normalization,
+        device,
+    )); // [2B, D]
+    let features = model.net.ground_backbone.forward(preprocess::batch(
+        &grounds,
+        c.ground_size,
+        c.normalization,
+        device,
+    ));
+    let [_, ch, h, w] = features.dims();
+    let features = features.reshape([b, ch, h * w]);
+    let (mut pos, mut semi, mut neg) = (Vec::new(), Vec::new(), Vec::new());
+    for (i, e) in batch.iter().enumerate() {
+        // Poses for this ground view: positive, semi-positive, then one per other example.
+        let mut u = vec![
+            c.pose.encode(
+                e.heading as f32,
+                e.positive_offset[0] as f32,
+                e.positive_offset[1] as f32,
+            ),
+            c.pose.encode(
+                e.heading as f32,
+                e.semi_offset[0] as f32,
+                e.semi_offset[1] as f32,
+            ),
+        ];
+        u.extend((0..b).filter(|&j| j != i).map(|_| {
+            c.pose.encode(
+                e.heading as f32,
+                rng.random_range(-0.5..0.5),
+                rng.random_range(-0.5..0.5),
+            )
+        }));
+        let f = features.clone().narrow(0, i, 1).reshape([ch, h * w]);
+        let g = model
+            .net
+            .ground_head
+            .forward_shared(f, model.pose_tensor(&u)); // [B+1, D]
+        let targets: Vec<usize> = [i, b + i]
+            .into_iter()
+            .chain((0..b).filter(|&j| j != i))
+            .collect();
+        let idx = Tensor::<1, burn::tensor::Int>::from_data(
+            TensorData::new(
+                targets.iter().map(|&t| t as i64).collect::<Vec<_>>(),
+                [targets.len()],
+            ),
+            device,
+        );
+        let s = (g * sat.clone().select(0, idx)).sum_dim(1).reshape([b + 1]);
+        pos.push(s.clone().narrow(0, 0, 1));
+        semi.push(s.clone().narrow(0, 1, 1));
+        if b > 1 {
+            neg.push(s.narrow(0, 2, b - 1).reshape([1, b - 1]));
+        }
+    }
+    BatchScores {
+        pos: Tensor::cat(pos, 0),
+        semi: Tensor::cat(semi, 0),
+        neg: Tensor::cat(neg, 0),
+    }
+}
+
+/// The batch loss.
+pub fn loss(model: &Model, batch: &[Example], which: Loss, rng: &mut impl Rng) -> Tensor<1> {
+    let s = scores(model, batch, rng);
+    match which {
+        Loss::Triplet { alpha } => soft_margin_triplet(s.pos, s.neg, alpha),
+        Loss::Trinomial(t) => t.loss(s.pos, s.semi, s.neg),
+    }
+}
