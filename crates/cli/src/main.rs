@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod grid;
 mod output;
+mod train;
 mod world;
 
 /// rewag — localize a vehicle without GPS by matching limited-FOV camera
@@ -32,6 +33,8 @@ enum Command {
     /// Build a synthetic city and write its overview, a drive, sample
     /// tiles, street views and panoramas, and optional dataset exports.
     World(world::WorldArgs),
+    /// Train the pose-aware Siamese network on a synthetic city (TOML config).
+    Train(train::TrainArgs),
     /// Measure whole pipelines: medians, and ratios against a reference run
     /// in the same process.
     Bench(bench::BenchArgs),
@@ -42,6 +45,7 @@ fn main() -> Result<()> {
         Command::Grid(a) => grid::run(a),
         Command::Locate(a) => grid::locate(a),
         Command::World(a) => world::run(a),
+        Command::Train(a) => train::run(a),
         Command::Bench(a) => bench::run(a),
     }
 }

@@ -14,10 +14,10 @@ fn help_lists_only_working_subcommands() {
     let out = rewag(&["--help"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
-    for cmd in ["grid", "locate", "world", "bench"] {
+    for cmd in ["grid", "locate", "world", "train", "bench"] {
         assert!(text.contains(cmd), "{cmd} missing from --help");
     }
-    for later in ["demo", "train", "build-db", "localize", "eval"] {
+    for later in ["demo", "build-db", "localize", "eval"] {
         assert!(
             !text.lines().any(|l| l.trim_start().starts_with(later)),
             "{later} is listed but not built yet"

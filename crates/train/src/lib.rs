@@ -3,7 +3,9 @@
 //! trinomial losses ([`loss`]), Fancy PCA colour augmentation
 //! ([`fancy_pca`]) and one optimization step ([`step`]).
 
+pub mod eval;
 pub mod fancy_pca;
 pub mod loss;
 pub mod pairs;
 pub mod step;
+pub mod trainer;

@@ -210,37 +210,28 @@ impl OverheadRenderer {
         at: &impl Fn(usize, usize) -> Enu,
         mpp: f64,
     ) {
+        let (albedo, normal, height) = (&mut self.albedo, &mut self.normal, &mut self.height);
         for t in &self.scene.trees {
-            let c = to_px(t.centre);
-            let rp = t.crown_radius / mpp;
-            let (r0, r1) = (
-                ((c[1] - rp).floor().max(0.0)) as usize,
-                ((c[1] + rp).ceil().max(0.0) as usize).min(h),
-            );
-            let (c0, c1) = (
-                ((c[0] - rp).floor().max(0.0)) as usize,
-                ((c[0] + rp).ceil().max(0.0) as usize).min(w),
-            );
-            for r in r0..r1 {
-                for col in c0..c1 {
-                    let p = at(col, r);
-                    let (dx, dy) = (
-                        (p.x - t.centre[0]) / t.crown_radius,
-                        (p.y - t.centre[1]) / t.crown_radius,
-                    );
-                    let d2 = dx * dx + dy * dy;
+            raster::fill_disc(
+                to_px(t.centre),
+                t.crown_radius / mpp,
+                w,
+                h,
+                |col, r, dx, dy| {
                     let i = r * w + col;
-                    if d2 >= 1.0 || (self.height[i] as f64) > t.top {
-                        continue;
+                    if (height[i] as f64) > t.top {
+                        return;
                     }
-                    let nz = (1.0 - d2).sqrt();
+                    // Pixel rows grow southwards; the crown's normal points north for −dy.
+                    let (dx, dy) = (dx, -dy);
+                    let nz = (1.0 - dx * dx - dy * dy).max(0.0).sqrt();
+                    let p = at(col, r);
                     let g = grain(t.centre[0].to_bits(), p.x, p.y, 0.45) as f32;
-                    self.albedo[i] = palette::foliage(t.tint, g);
-                    self.normal[i] = [dx as f32 * 0.8, dy as f32 * 0.8, nz as f32];
-                    self.height[i] =
-                        (t.crown_base + (t.top - t.crown_base) * (0.5 + 0.5 * nz)) as f32;
-                }
-            }
+                    albedo[i] = palette::foliage(t.tint, g);
+                    normal[i] = [dx as f32 * 0.8, dy as f32 * 0.8, nz as f32];
+                    height[i] = (t.crown_base + (t.top - t.crown_base) * (0.5 + 0.5 * nz)) as f32;
+                },
+            );
         }
     }
 
@@ -295,27 +286,16 @@ impl OverheadRenderer {
                 lit[i] = lit[i].min(dark);
             });
         }
+        let (height, lit) = (&self.height, &mut self.lit);
         for t in &self.scene.trees {
             let mid = (t.crown_base + t.top) / 2.0;
             let c = to_px([t.centre[0] + away[0] * mid, t.centre[1] + away[1] * mid]);
-            let rp = t.crown_radius / mpp;
-            let (r0, r1) = (
-                ((c[1] - rp).floor().max(0.0)) as usize,
-                ((c[1] + rp).ceil().max(0.0) as usize).min(h),
-            );
-            let (c0, c1) = (
-                ((c[0] - rp).floor().max(0.0)) as usize,
-                ((c[0] + rp).ceil().max(0.0) as usize).min(w),
-            );
-            for r in r0..r1 {
-                for col in c0..c1 {
-                    let (dx, dy) = (col as f64 + 0.5 - c[0], r as f64 + 0.5 - c[1]);
-                    let i = r * w + col;
-                    if dx * dx + dy * dy < rp * rp && (self.height[i] as f64) < t.crown_base {
-                        self.lit[i] = self.lit[i].min(1.0 - 0.8 * light.shadow);
-                    }
+            raster::fill_disc(c, t.crown_radius / mpp, w, h, |col, r, _, _| {
+                let i = r * w + col;
+                if (height[i] as f64) < t.crown_base {
+                    lit[i] = lit[i].min(1.0 - 0.8 * light.shadow);
                 }
-            }
+            });
         }
     }
 }

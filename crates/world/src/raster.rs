@@ -64,6 +64,36 @@ pub fn fill_convex(
     }
 }
 
+/// Calls `f(col, row, dx, dy)` for every pixel whose centre lies inside the
+/// disc (pixel coordinates, y down), with (dx, dy) the pixel centre's offset
+/// from the disc's centre in radii (dy positive downwards).
+pub fn fill_disc(
+    centre: [f64; 2],
+    radius: f64,
+    width: usize,
+    height: usize,
+    mut f: impl FnMut(usize, usize, f64, f64),
+) {
+    let span = |c: f64, n: usize| {
+        (
+            ((c - radius).floor().max(0.0)) as usize,
+            ((c + radius).ceil().max(0.0) as usize).min(n),
+        )
+    };
+    let ((c0, c1), (r0, r1)) = (span(centre[0], width), span(centre[1], height));
+    for r in r0..r1 {
+        for c in c0..c1 {
+            let (dx, dy) = (
+                (c as f64 + 0.5 - centre[0]) / radius,
+                (r as f64 + 0.5 - centre[1]) / radius,
+            );
+            if dx * dx + dy * dy < 1.0 {
+                f(c, r, dx, dy);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

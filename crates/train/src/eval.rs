@@ -1,0 +1,141 @@
+//! Retrieval metrics on a held-out city: recall@1, @5, @1% and hit rate.
+//!
+//! Each query is a ground view at a road pose; every tile of a grid over
+//! the city is a candidate. For the pose-aware models a candidate tile is
+//! scored at the query's true heading and the best of a 3×3 grid of in-tile
+//! offsets (δ ∈ {−⅓, 0, ⅓}², as the particles spread in that tile would see
+//! it), through the exact shortcut. The true tile is the one containing the
+//! pose; a hit is a top-1 tile that is the true tile or one of its eight
+//! neighbours (which share the view's surroundings, as VIGOR's
+//! semi-positives do).
+
+use crate::pairs::road_position;
+use image::RgbImage;
+use rand::Rng;
+use rewag_geo::{TileGrid, TileId};
+use rewag_net::shortcut::FrameScorer;
+use rewag_net::{preprocess, Model};
+use rewag_world::{Camera, City, Condition};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Recall {
+    pub queries: usize,
+    pub tiles: usize,
+    pub r1: f64,
+    pub r5: f64,
+    pub r1pct: f64,
+    pub hit: f64,
+}
+
+/// Unit descriptors of every tile of `grid`, row-major [tiles × D].
+pub fn tile_descriptors(
+    model: &Model,
+    city: &City,
+    grid: &TileGrid,
+    px: u32,
+    batch: usize,
+) -> Vec<f32> {
+    let c = &model.config;
+    let tiles: Vec<TileId> = grid.tiles().collect();
+    let mut out = Vec::with_capacity(tiles.len() * c.descriptor_dim());
+    for chunk in tiles.chunks(batch.max(1)) {
+        let imgs: Vec<RgbImage> = chunk
+            .iter()
+            .map(|&t| city.tile(grid, t, px, Condition::Sunny))
+            .collect();
+        let refs: Vec<&RgbImage> = imgs.iter().collect();
+        let d = model.satellite(preprocess::batch(
+            &refs,
+            c.sat_size,
+            c.normalization,
+            &model.device,
+        ));
+        out.extend_from_slice(
+            d.into_data()
+                .convert::<f32>()
+                .as_slice::<f32>()
+                .expect("f32"),
+        );
+    }
+    out
+}
+
+/// Recall of `queries` random road views (FOV, size, condition given).
+#[allow(clippy::too_many_arguments)]
+pub fn recall(
+    model: &Model,
+    city: &City,
+    grid: &TileGrid,
+    tiles: &[f32],
+    queries: usize,
+    fov_deg: f64,
+    view: [u32; 2],
+    condition: Condition,
+    rng: &mut impl Rng,
+) -> Recall {
+    let c = &model.config;
+    let dim = c.descriptor_dim();
+    let n = grid.len();
+    let (mut r1, mut r5, mut r1pct, mut hit, mut done) = (0, 0, 0, 0, 0);
+    let top_pct = ((n as f64) * 0.01).ceil().max(1.0) as usize;
+    let (lo, hi) = grid.bounds();
+    for _ in 0..queries {
+        let p = loop {
+            let p = road_position(city, rng);
+            if p.x > lo.x && p.x < hi.x && p.y > lo.y && p.y < hi.y {
+                break p;
+            }
+        };
+        let Some(truth) = grid.locate(p) else {
+            continue;
+        };
+        let heading = rng.random_range(0.0..std::f64::consts::TAU);
+        let img = city.view(
+            &Camera::street(p, heading, fov_deg, view[0], view[1]),
+            condition,
+        );
+        let frame = model.ground_frame(preprocess::batch(
+            &[&img],
+            c.ground_size,
+            c.normalization,
+            &model.device,
+        ));
+        let scorer = FrameScorer::new(model.pose_basis(&frame));
+        let offsets = [-1.0 / 3.0, 0.0, 1.0 / 3.0];
+        let scores: Vec<f32> = (0..n)
+            .map(|t| {
+                let coef = scorer.tile(&tiles[t * dim..(t + 1) * dim]);
+                offsets
+                    .iter()
+                    .flat_map(|&dx| offsets.iter().map(move |&dy| (dx, dy)))
+                    .map(|(dx, dy)| scorer.similarity(&coef, c.pose.encode(heading as f32, dx, dy)))
+                    .fold(f32::MIN, f32::max)
+            })
+            .collect();
+        let ti = grid.index(truth.tile).expect("inside");
+        // Ties count against the query: a model that scores every tile
+        // alike ranks the true tile last, not first.
+        let rank = scores.iter().filter(|&&s| s >= scores[ti]).count() - 1;
+        r1 += usize::from(rank < 1);
+        r5 += usize::from(rank < 5);
+        r1pct += usize::from(rank < top_pct);
+        let best = (0..n)
+            .max_by(|&a, &b| scores[a].total_cmp(&scores[b]))
+            .expect("tiles");
+        let bt = grid.tile(best).expect("index");
+        hit += usize::from(
+            bt.col.abs_diff(truth.tile.col) <= 1 && bt.row.abs_diff(truth.tile.row) <= 1,
+        );
+        done += 1;
+    }
+    let f = |k: usize| k as f64 / done.max(1) as f64;
+    Recall {
+        queries: done,
+        tiles: n,
+        r1: f(r1),
+        r5: f(r5),
+        r1pct: f(r1pct),
+        hit: f(hit),
+    }
+}
