@@ -48,6 +48,10 @@ pub struct Example {
     pub positive_offset: [f64; 2],
     pub semi: RgbImage,
     pub semi_offset: [f64; 2],
+    /// A hard negative: a nearby tile that does not contain the pose
+    /// (centred one to two tile sides away), as the particles in the
+    /// neighbouring tiles are.
+    pub hard: RgbImage,
 }
 
 fn on_road(s: Surface) -> bool {
@@ -99,6 +103,12 @@ pub fn example(city: &City, cfg: &PairConfig, rng: &mut impl Rng) -> Example {
             break o;
         }
     };
+    let hard_offset = loop {
+        let o: [f64; 2] = [rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)];
+        if o[0].abs().max(o[1].abs()) > 1.0 {
+            break o;
+        }
+    };
     Example {
         position,
         heading,
@@ -107,5 +117,6 @@ pub fn example(city: &City, cfg: &PairConfig, rng: &mut impl Rng) -> Example {
         positive_offset,
         semi: tile_at(semi_offset),
         semi_offset,
+        hard: tile_at(hard_offset),
     }
 }

@@ -14,9 +14,9 @@ pub enum Loss {
 }
 
 /// Similarities of a batch: each ground view against its positive and
-/// semi-positive tile (at their true offsets) and against every other
-/// example's positive tile (at a random offset, as a particle in a wrong
-/// tile would be).
+/// semi-positive tile (at their true offsets), and against negatives at a
+/// random offset (as a particle in a wrong tile would see them): its own
+/// hard negative (a nearby tile) and every other example's positive tile.
 pub struct BatchScores {
     pub pos: Tensor<1>,
     pub semi: Tensor<1>,
@@ -32,13 +32,14 @@ pub fn scores(model: &Model, batch: &[Example], rng: &mut impl Rng) -> BatchScor
         .iter()
         .map(|e| &e.positive)
         .chain(batch.iter().map(|e| &e.semi))
+        .chain(batch.iter().map(|e| &e.hard))
         .collect();
     let sat = model.satellite(preprocess::batch(
         &tiles,
         c.sat_size,
         c.normalization,
         device,
-    )); // [2B, D]
+    )); // [3B, D]
     let features = model.net.ground_backbone.forward(preprocess::batch(
         &grounds,
         c.ground_size,
@@ -49,7 +50,7 @@ pub fn scores(model: &Model, batch: &[Example], rng: &mut impl Rng) -> BatchScor
     let features = features.reshape([b, ch, h * w]);
     let (mut pos, mut semi, mut neg) = (Vec::new(), Vec::new(), Vec::new());
     for (i, e) in batch.iter().enumerate() {
-        // Poses for this ground view: positive, semi-positive, then one per other example.
+        // Poses for this ground view: positive, semi-positive, then one per negative.
         let mut u = vec![
             c.pose.encode(
                 e.heading as f32,
@@ -62,7 +63,7 @@ pub fn scores(model: &Model, batch: &[Example], rng: &mut impl Rng) -> BatchScor
                 e.semi_offset[1] as f32,
             ),
         ];
-        u.extend((0..b).filter(|&j| j != i).map(|_| {
+        u.extend((0..b).map(|_| {
             c.pose.encode(
                 e.heading as f32,
                 rng.random_range(-0.5..0.5),
@@ -73,8 +74,8 @@ pub fn scores(model: &Model, batch: &[Example], rng: &mut impl Rng) -> BatchScor
         let g = model
             .net
             .ground_head
-            .forward_shared(f, model.pose_tensor(&u)); // [B+1, D]
-        let targets: Vec<usize> = [i, b + i]
+            .forward_shared(f, model.pose_tensor(&u)); // [B+2, D]
+        let targets: Vec<usize> = [i, b + i, 2 * b + i]
             .into_iter()
             .chain((0..b).filter(|&j| j != i))
             .collect();
@@ -85,12 +86,10 @@ pub fn scores(model: &Model, batch: &[Example], rng: &mut impl Rng) -> BatchScor
             ),
             device,
         );
-        let s = (g * sat.clone().select(0, idx)).sum_dim(1).reshape([b + 1]);
+        let s = (g * sat.clone().select(0, idx)).sum_dim(1).reshape([b + 2]);
         pos.push(s.clone().narrow(0, 0, 1));
         semi.push(s.clone().narrow(0, 1, 1));
-        if b > 1 {
-            neg.push(s.narrow(0, 2, b - 1).reshape([1, b - 1]));
-        }
+        neg.push(s.narrow(0, 2, b).reshape([1, b]));
     }
     BatchScores {
         pos: Tensor::cat(pos, 0),

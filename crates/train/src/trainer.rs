@@ -22,8 +22,10 @@ use std::path::PathBuf;
 pub struct TrainConfig {
     pub seed: u64,
     pub net: NetConfig,
-    /// The city trained on.
+    /// The first city trained on; with `cities` > 1, cities with the next
+    /// seeds (alternating grid and organic) are drawn from too.
     pub city: CityConfig,
+    pub cities: usize,
     /// The held-out city validated on.
     pub validation_city: CityConfig,
     /// Side of the validation grid's square (metres), centred in the city.
@@ -55,6 +57,7 @@ impl Default for TrainConfig {
                 size: 3000.0,
                 origin: None,
             },
+            cities: 1,
             validation_city: CityConfig {
                 seed: 202,
                 style: Style::Organic,
@@ -135,7 +138,22 @@ pub fn train(
     cfg: &TrainConfig,
     mut report: impl FnMut(Event),
 ) -> Result<Option<Recall>, rewag_net::ModelError> {
-    let city = City::new(cfg.city).map_err(|e| rewag_net::ModelError::Config(e.to_string()))?;
+    let cities: Vec<City> = (0..cfg.cities.max(1) as u64)
+        .map(|k| {
+            let flip = if cfg.city.style == Style::Grid {
+                Style::Organic
+            } else {
+                Style::Grid
+            };
+            let style = if k % 2 == 0 { cfg.city.style } else { flip };
+            City::new(CityConfig {
+                seed: cfg.city.seed + k,
+                style,
+                ..cfg.city
+            })
+        })
+        .collect::<Result<_, _>>()
+        .map_err(|e| rewag_net::ModelError::Config(e.to_string()))?;
     let val =
         City::new(cfg.validation_city).map_err(|e| rewag_net::ModelError::Config(e.to_string()))?;
     let device = Device::flex().autodiff();
@@ -155,7 +173,8 @@ pub fn train(
                         .wrapping_mul(1_000_003)
                         .wrapping_add((step * cfg.batch + i) as u64),
                 );
-                let mut e = example(&city, &cfg.pairs, &mut rng);
+                let city = &cities[(step * cfg.batch + i) % cities.len()];
+                let mut e = example(city, &cfg.pairs, &mut rng);
                 if cfg.fancy_pca > 0.0 {
                     e.ground = crate::fancy_pca::augment(&e.ground, cfg.fancy_pca, &mut rng);
                 }
