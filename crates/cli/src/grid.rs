@@ -1,7 +1,7 @@
-use crate::output::write_atomic;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use rewag_geo::{Enu, LatLon, SearchArea, TileGrid};
+use rewag_world::export::write_atomic;
 use serde_json::json;
 use std::path::PathBuf;
 

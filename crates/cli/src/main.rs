@@ -5,7 +5,6 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod grid;
-mod output;
 mod train;
 mod world;
 
