@@ -45,18 +45,44 @@ pub fn pinhole(img: &RgbImage, fx: f64, cx: f64, fov_deg: f64, out_w: u32, out_h
 /// wraps around when `wrap`, else clamps.
 pub fn bilinear(img: &RgbImage, x: f64, y: f64, wrap: bool) -> [u8; 3] {
     let (w, h) = (img.width() as i64, img.height() as i64);
+    let cx = |c: i64| if wrap { c.rem_euclid(w) } else { c.clamp(0, w - 1) } as u32;
+    let fetch = |c: i64, r: i64| {
+        Ok::<_, std::convert::Infallible>(img.get_pixel(cx(c), r.clamp(0, h - 1) as u32).0)
+    };
+    match bilinear_with(x, y, fetch) {
+        Ok(rgb) => rgb,
+        Err(never) => match never {},
+    }
+}
+
+/// Bilinear interpolation at (x, y) (pixel centres at integers) of the four
+/// pixels `fetch(col, row)` returns; every source (an image, a mosaic of
+/// XYZ tiles, a GeoTIFF raster) supplies its own pixels and edge rule.
+pub fn bilinear_with<E>(
+    x: f64,
+    y: f64,
+    mut fetch: impl FnMut(i64, i64) -> Result<[u8; 3], E>,
+) -> Result<[u8; 3], E> {
     let (x0, y0) = (x.floor(), y.floor());
     let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
-    let cx = |c: i64| if wrap { c.rem_euclid(w) } else { c.clamp(0, w - 1) } as u32;
-    let cy = |r: i64| r.clamp(0, h - 1) as u32;
     let (x0, y0) = (x0 as i64, y0 as i64);
-    let p = |c: i64, r: i64| img.get_pixel(cx(c), cy(r)).0.map(f32::from);
-    let (a, b, c, d) = (p(x0, y0), p(x0 + 1, y0), p(x0, y0 + 1), p(x0 + 1, y0 + 1));
-    std::array::from_fn(|i| {
-        let top = a[i] + (b[i] - a[i]) * fx;
-        let bottom = c[i] + (d[i] - c[i]) * fx;
+    let (a, b, c, d) = (
+        fetch(x0, y0)?,
+        fetch(x0 + 1, y0)?,
+        fetch(x0, y0 + 1)?,
+        fetch(x0 + 1, y0 + 1)?,
+    );
+    Ok(std::array::from_fn(|i| {
+        let (a, b, c, d) = (
+            f32::from(a[i]),
+            f32::from(b[i]),
+            f32::from(c[i]),
+            f32::from(d[i]),
+        );
+        let top = a + (b - a) * fx;
+        let bottom = c + (d - c) * fx;
         (top + (bottom - top) * fy).round().clamp(0.0, 255.0) as u8
-    })
+    }))
 }
 
 #[cfg(test)]

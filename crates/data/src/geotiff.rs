@@ -107,7 +107,7 @@ impl GeoTiff {
             // JPEG: decoded here with libjpeg's colour conversion and fancy
             // chroma upsampling, as GDAL does (the `tiff` crate's decoder
             // returns raw YCbCr with other upsampling).
-            read_jpeg_chunks(&mut dec, width_height(w, h)).map_err(err)?
+            read_jpeg_chunks(&mut dec, (w as usize, h as usize)).map_err(err)?
         } else {
             match dec
                 .read_image()
@@ -169,27 +169,17 @@ impl GeoTiff {
 
     /// Bilinear RGB at fractional pixel coordinates (clamped at the edges).
     pub fn sample(&self, col: f64, row: f64) -> [u8; 3] {
-        let (c0, r0) = (col.floor(), row.floor());
-        let (fx, fy) = (col - c0, row - r0);
-        let cl = |v: f64, n: usize| (v.max(0.0) as usize).min(n - 1);
-        let (a, b) = (cl(c0, self.width), cl(c0 + 1.0, self.width));
-        let (c, d) = (cl(r0, self.height), cl(r0 + 1.0, self.height));
-        let (p, q, r, s) = (
-            self.rgb(a, c),
-            self.rgb(b, c),
-            self.rgb(a, d),
-            self.rgb(b, d),
-        );
-        std::array::from_fn(|i| {
-            let top = f64::from(p[i]) + (f64::from(q[i]) - f64::from(p[i])) * fx;
-            let bottom = f64::from(r[i]) + (f64::from(s[i]) - f64::from(r[i])) * fx;
-            (top + (bottom - top) * fy).round() as u8
-        })
+        let (w, h) = (self.width as i64, self.height as i64);
+        let fetch = |c: i64, r: i64| {
+            Ok::<_, std::convert::Infallible>(
+                self.rgb(c.clamp(0, w - 1) as usize, r.clamp(0, h - 1) as usize),
+            )
+        };
+        match crate::crop::bilinear_with(col, row, fetch) {
+            Ok(rgb) => rgb,
+            Err(never) => match never {},
+        }
     }
-}
-
-fn width_height(w: u32, h: u32) -> (usize, usize) {
-    (w as usize, h as usize)
 }
 
 /// Decodes every JPEG tile or strip of the current image into RGB.

@@ -7,7 +7,7 @@
 //! exactly at the tile's corners and interpolated inside it (under a
 //! millimetre of error over a 60 m tile).
 
-use crate::crop::bilinear;
+use crate::crop::{bilinear, bilinear_with};
 use crate::error::DataError;
 use crate::geotiff::GeoTiff;
 use crate::vigor::{metres_per_pixel, parse_satellite_name};
@@ -239,25 +239,7 @@ impl SatelliteSource for XyzTiles {
             let w = to_world_pixel(p, zoom)
                 .map_err(|g| DataError::file(Path::new("xyz"), g.to_string()))?;
             // Bilinear across tile borders, pixel centres at +0.5.
-            let (x, y) = (w.x - 0.5, w.y - 0.5);
-            let (x0, y0) = (x.floor() as i64, y.floor() as i64);
-            let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-            let (a, b, c, d) = (
-                self.world_pixel(x0, y0)?,
-                self.world_pixel(x0 + 1, y0)?,
-                self.world_pixel(x0, y0 + 1)?,
-                self.world_pixel(x0 + 1, y0 + 1)?,
-            );
-            Ok(Some(std::array::from_fn(|i| {
-                let (a, b, c, d) = (
-                    f32::from(a[i]),
-                    f32::from(b[i]),
-                    f32::from(c[i]),
-                    f32::from(d[i]),
-                );
-                let top = a + (b - a) * fx;
-                (top + (c + (d - c) * fx - top) * fy).round() as u8
-            })))
+            bilinear_with(w.x - 0.5, w.y - 0.5, |x, y| self.world_pixel(x, y)).map(Some)
         })
     }
 }
