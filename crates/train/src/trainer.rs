@@ -110,14 +110,19 @@ pub fn validation_grid(city: &City, side: f64, tile: f64) -> TileGrid {
     TileGrid::new(area, tile).expect("grid")
 }
 
-fn validate(model: &Model, cfg: &TrainConfig, val: &City) -> Recall {
-    // Inference on the plain device (no autodiff tape).
-    let grid = validation_grid(val, cfg.validation_area, cfg.pairs.tile_side);
-    let plain = Model {
+/// The model on the plain CPU device, for inference and saving without
+/// the autodiff tape.
+fn inference_copy(model: &Model) -> Model {
+    Model {
         config: model.config.clone(),
         net: model.net.clone(),
         device: Device::flex(),
-    };
+    }
+}
+
+fn validate(model: &Model, cfg: &TrainConfig, val: &City) -> Recall {
+    let grid = validation_grid(val, cfg.validation_area, cfg.pairs.tile_side);
+    let plain = inference_copy(model);
     let tiles = tile_descriptors(&plain, val, &grid, cfg.pairs.tile_px, 32);
     let mut rng = Pcg64Mcg::seed_from_u64(cfg.seed ^ 0x5eed);
     recall(
@@ -222,11 +227,7 @@ pub fn train(
             })
         })?;
     }
-    let plain = Model {
-        config: model.config.clone(),
-        net: model.net.clone(),
-        device: Device::flex(),
-    };
+    let plain = inference_copy(&model);
     plain.save(&cfg.out)?;
     report(Event::Saved {
         path: cfg.out.clone(),
