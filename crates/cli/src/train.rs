@@ -13,6 +13,10 @@ pub struct TrainArgs {
     /// Override the output model file.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Start afresh even when a checkpoint of this configuration exists
+    /// (by default training resumes from it).
+    #[arg(long)]
+    restart: bool,
 }
 
 pub fn run(a: TrainArgs) -> Result<()> {
@@ -23,37 +27,160 @@ pub fn run(a: TrainArgs) -> Result<()> {
     if let Some(out) = a.out {
         cfg.out = out;
     }
-    eprintln!("training {} steps ({} triplet + {} trinomial), batch {}, on city seed {} ({:?}); validating on seed {} ({:?})",
-        cfg.triplet_steps + cfg.trinomial_steps, cfg.triplet_steps, cfg.trinomial_steps, cfg.batch, cfg.city.seed, cfg.city.style, cfg.validation_city.seed, cfg.validation_city.style);
+    eprintln!(
+        "training {} epochs of {} steps ({} triplet + {} trinomial), batch {}, on {} cities from seed {} ({:?}); validating on seed {} ({:?})",
+        cfg.triplet_epochs + cfg.trinomial_epochs,
+        cfg.epoch_steps,
+        cfg.triplet_epochs,
+        cfg.trinomial_epochs,
+        cfg.batch,
+        cfg.cities.max(1),
+        cfg.city.seed,
+        cfg.city.style,
+        cfg.validation_city.seed,
+        cfg.validation_city.style
+    );
+    let mut log = TrainLog::new(&cfg.out);
     let mut avg = 0.0f64;
-    let result = train(&cfg, |e| match e {
+    let mut first = None;
+    let epoch_steps = cfg.epoch_steps;
+    let result = train(&cfg, !a.restart, |e| match e {
+        Event::Resumed { step, path } => {
+            eprintln!("resuming from {} at step {step}", path.display());
+        }
         Event::Step {
             step,
             total,
             loss,
             seconds,
+            batch,
         } => {
-            avg = if step == 1 {
+            if first.is_none() {
+                // Rows a killed (or an earlier) run wrote past where this one starts.
+                log.truncate_after(step - 1);
+            }
+            log.row(
+                Kind::Steps,
+                format!(
+                    "{step},{},{loss},{batch:016x}",
+                    (step - 1) / epoch_steps + 1
+                ),
+            );
+            // Steps since this run started (not since step 0, when resumed).
+            let s0 = *first.get_or_insert(step - 1);
+            avg = if step == s0 + 1 {
                 f64::from(loss)
             } else {
                 0.98 * avg + 0.02 * f64::from(loss)
             };
             if step % 10 == 0 || step == total {
-                let rate = step as f64 / seconds.max(1e-9);
+                let rate = (step - s0) as f64 / seconds.max(1e-9);
                 let eta = (total - step) as f64 / rate / 60.0;
                 eprintln!(
-                    "step {step:>6}/{total}  loss {avg:.4}  {rate:.2} steps/s  ETA {eta:.1} min"
+                    "epoch {:>3}  step {step:>6}/{total}  loss {avg:.4}  {rate:.2} steps/s  ETA {eta:.1} min",
+                    (step - 1) / epoch_steps + 1
                 );
             }
         }
         Event::Validation { step, recall: r } => {
+            log.row(
+                Kind::Validation,
+                format!(
+                    "{step},{},{},{},{},{},{}",
+                    r.r1, r.r5, r.r1pct, r.hit, r.queries, r.tiles
+                ),
+            );
             println!("validation at step {step}: recall@1 {:.1}%  @5 {:.1}%  @1% {:.1}%  hit {:.1}%  ({} queries, {} tiles)",
                 100.0 * r.r1, 100.0 * r.r5, 100.0 * r.r1pct, 100.0 * r.hit, r.queries, r.tiles);
         }
+        Event::Checkpoint { step, path } => {
+            log.flush();
+            eprintln!("checkpoint at step {step}: {}", path.display())
+        }
         Event::Saved { path } => println!("saved {}", path.display()),
     })?;
+    log.finish()?;
     if result.is_none() {
-        eprintln!("(no validation was run: validation_every = 0)");
+        eprintln!("(no validation was run: validation_queries = 0)");
     }
     Ok(())
+}
+
+#[derive(Clone, Copy)]
+enum Kind {
+    Steps,
+    Validation,
+}
+
+/// The training curve beside the model: `<out>.steps.csv` (step, epoch,
+/// loss, batch digest) and `<out>.validation.csv` (recall at each epoch's
+/// end). A resumed run drops the rows a killed run wrote past its
+/// checkpoint, so the files read as one uninterrupted run.
+struct TrainLog {
+    files: [(PathBuf, &'static str, Vec<String>); 2],
+    error: Option<anyhow::Error>,
+}
+
+impl TrainLog {
+    fn new(out: &std::path::Path) -> Self {
+        let at = |ext: &str| out.with_extension(ext);
+        let read = |p: &PathBuf| -> Vec<String> {
+            std::fs::read_to_string(p)
+                .map(|t| t.lines().skip(1).map(str::to_string).collect())
+                .unwrap_or_default()
+        };
+        let steps = at("steps.csv");
+        let val = at("validation.csv");
+        Self {
+            files: [
+                (steps.clone(), "step,epoch,loss,batch", read(&steps)),
+                (
+                    val.clone(),
+                    "step,r1,r5,r1pct,hit,queries,tiles",
+                    read(&val),
+                ),
+            ],
+            error: None,
+        }
+    }
+
+    /// Keeps only the rows of steps ≤ `step`.
+    fn truncate_after(&mut self, step: usize) {
+        for (_, _, rows) in &mut self.files {
+            rows.retain(|r| {
+                r.split(',')
+                    .next()
+                    .and_then(|s| s.parse::<usize>().ok())
+                    .is_some_and(|s| s <= step)
+            });
+        }
+    }
+
+    fn row(&mut self, kind: Kind, row: String) {
+        self.files[kind as usize].2.push(row);
+    }
+
+    fn flush(&mut self) {
+        for (path, header, rows) in &self.files {
+            let mut text = String::with_capacity(rows.len() * 40);
+            text.push_str(header);
+            text.push('\n');
+            for r in rows {
+                text.push_str(r);
+                text.push('\n');
+            }
+            if let Err(e) = rewag_world::export::write_atomic(path, text.as_bytes()) {
+                self.error
+                    .get_or_insert(anyhow::anyhow!("writing {}: {e}", path.display()));
+            }
+        }
+    }
+
+    fn finish(mut self) -> Result<()> {
+        self.flush();
+        match self.error {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
 }

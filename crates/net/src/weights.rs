@@ -6,7 +6,7 @@
 //! another.
 
 use burn::tensor::{Device, Tensor, TensorData};
-use safetensors::tensor::{Dtype, TensorView};
+use safetensors::tensor::Dtype;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -195,35 +195,20 @@ impl NamedTensors {
         })
     }
 
-    /// Writes a safetensors file through a temporary name (renamed into place).
+    /// Writes a safetensors file through a temporary name (renamed into
+    /// place). The bytes depend only on the contents: tensors and metadata
+    /// in name order.
     pub fn write(&self, path: &Path) -> Result<(), WeightError> {
         let p = path.display().to_string();
-        let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = self
+        let entries: Vec<(&str, &[usize])> = self
             .tensors
             .iter()
-            .map(|(n, (s, d))| {
-                (
-                    n.clone(),
-                    d.iter().flat_map(|v| v.to_le_bytes()).collect(),
-                    s.clone(),
-                )
-            })
+            .map(|(n, (s, _))| (n.as_str(), s.as_slice()))
             .collect();
-        let views: Vec<(String, TensorView<'_>)> = bytes
-            .iter()
-            .map(|(n, b, s)| {
-                (
-                    n.clone(),
-                    TensorView::new(Dtype::F32, s.clone(), b).expect("consistent tensor"),
-                )
-            })
-            .collect();
-        let meta: std::collections::HashMap<String, String> =
-            self.metadata.clone().into_iter().collect();
-        let out = safetensors::serialize(views, &Some(meta)).map_err(|e| WeightError::Format {
-            path: p.clone(),
-            why: e.to_string(),
-        })?;
+        let mut out = safetensors_header(&entries, &self.metadata);
+        for (_, d) in self.tensors.values() {
+            out.extend(d.iter().flat_map(|v| v.to_le_bytes()));
+        }
         let tmp = path.with_extension("safetensors.part");
         std::fs::write(&tmp, out).map_err(|source| WeightError::Io {
             path: tmp.display().to_string(),
@@ -231,6 +216,53 @@ impl NamedTensors {
         })?;
         std::fs::rename(&tmp, path).map_err(|source| WeightError::Io { path: p, source })
     }
+}
+
+/// The header of a safetensors file of F32 tensors whose data follow in
+/// the order given: the 8-byte length, then the JSON (keys sorted, padded
+/// with spaces to a multiple of 8 bytes). Written by hand so that the same
+/// contents always give the same bytes (the `safetensors` crate writes its
+/// metadata from a `HashMap`), and so that large files can be streamed.
+pub fn safetensors_header(
+    entries: &[(&str, &[usize])],
+    metadata: &BTreeMap<String, String>,
+) -> Vec<u8> {
+    let q = |s: &str| serde_json::to_string(s).expect("string serializes");
+    let mut fields: BTreeMap<String, String> = BTreeMap::new();
+    let mut offset = 0usize;
+    for (name, shape) in entries {
+        let len = 4 * shape.iter().product::<usize>();
+        let dims: Vec<String> = shape.iter().map(usize::to_string).collect();
+        fields.insert(
+            q(name),
+            format!(
+                r#"{{"dtype":"F32","shape":[{}],"data_offsets":[{},{}]}}"#,
+                dims.join(","),
+                offset,
+                offset + len
+            ),
+        );
+        offset += len;
+    }
+    let meta: Vec<String> = metadata
+        .iter()
+        .map(|(k, v)| format!("{}:{}", q(k), q(v)))
+        .collect();
+    let mut json = format!(r#"{{"__metadata__":{{{}}}"#, meta.join(","));
+    for (k, v) in &fields {
+        json.push(',');
+        json.push_str(k);
+        json.push(':');
+        json.push_str(v);
+    }
+    json.push('}');
+    while json.len() % 8 != 0 {
+        json.push(' ');
+    }
+    let mut out = Vec::with_capacity(8 + json.len());
+    out.extend_from_slice(&(json.len() as u64).to_le_bytes());
+    out.extend_from_slice(json.as_bytes());
+    out
 }
 
 /// Seeded initial values, generated here rather than by the device so that

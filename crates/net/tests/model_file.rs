@@ -28,6 +28,15 @@ fn save_load_round_trip_and_refusals() {
     );
     assert_eq!(a.as_slice::<f32>().unwrap(), b.as_slice::<f32>().unwrap());
 
+    // The same weights always give the same bytes (reloaded and resaved).
+    let again = dir.path().join("again.safetensors");
+    back.save(&again).unwrap();
+    assert!(std::fs::read(&path).unwrap() == std::fs::read(&again).unwrap());
+    // …and the file is standard safetensors: the reference reader agrees.
+    let bytes = std::fs::read(&path).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    assert_eq!(st.len(), model.tensors().tensors.len());
+
     // Another model has another hash.
     assert_ne!(
         Model::new(small(), &device, 5).unwrap().hash(),

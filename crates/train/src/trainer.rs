@@ -2,18 +2,21 @@
 //! triplet loss then the trinomial loss, Adam, validation recall on a
 //! held-out city, and the final model file.
 
+use crate::checkpoint::{self, CheckpointError};
 use crate::eval::{recall, tile_descriptors, Recall};
 use crate::loss::Trinomial;
-use crate::pairs::{example, PairConfig};
+use crate::pairs::{example, road_position, Example, PairConfig};
 use crate::step::{loss, Loss};
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::Device;
-use rand::SeedableRng;
+use image::RgbImage;
+use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use rayon::prelude::*;
 use rewag_geo::{Enu, SearchArea, TileGrid};
-use rewag_net::{Model, NetConfig};
-use rewag_world::{City, CityConfig, Condition, Style};
+use rewag_net::shortcut::FrameScorer;
+use rewag_net::{preprocess, GroundFrame, Model, NetConfig};
+use rewag_world::{City, CityConfig, Condition, OverheadView, Style};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -31,19 +34,27 @@ pub struct TrainConfig {
     /// Side of the validation grid's square (metres), centred in the city.
     pub validation_area: f64,
     pub validation_queries: usize,
-    pub validation_every: usize,
     pub pairs: PairConfig,
     pub batch: usize,
     pub learning_rate: f64,
-    /// Steps with the soft-margin triplet loss, then with the trinomial one
-    /// (the paper: 30 + 15 epochs).
-    pub triplet_steps: usize,
-    pub trinomial_steps: usize,
+    /// Steps per epoch: the unit of validation, checkpoints and mining.
+    pub epoch_steps: usize,
+    /// Epochs with the soft-margin triplet loss, then with the trinomial
+    /// one (the paper: 30 + 15).
+    pub triplet_epochs: usize,
+    pub trinomial_epochs: usize,
     pub triplet_alpha: f64,
     pub trinomial: Trinomial,
     /// Fancy PCA strength σ for the ground views (0 = off).
     pub fancy_pca: f64,
+    /// Tiles in the hard-negative pool, drawn anew and described by the
+    /// current model at the start of each epoch; each example's hard
+    /// negative is the pool tile it scores highest among those that do not
+    /// contain its pose. 0: a random tile one to two sides away instead.
+    pub mining_pool: usize,
     pub out: PathBuf,
+    /// Checkpoint folder (default: `out` with the extension `.ckpt`).
+    pub checkpoint: Option<PathBuf>,
 }
 
 impl Default for TrainConfig {
@@ -66,36 +77,84 @@ impl Default for TrainConfig {
             },
             validation_area: 1200.0,
             validation_queries: 100,
-            validation_every: 200,
             pairs: PairConfig::default(),
-            batch: 8,
-            learning_rate: 1e-4,
-            triplet_steps: 2000,
-            trinomial_steps: 1000,
+            batch: 16,
+            learning_rate: 1e-3,
+            epoch_steps: 200,
+            triplet_epochs: 30,
+            trinomial_epochs: 15,
             triplet_alpha: 10.0,
             trinomial: Trinomial::default(),
             fancy_pca: 0.0,
+            mining_pool: 0,
             out: PathBuf::from("models/model.safetensors"),
+            checkpoint: None,
         }
+    }
+}
+
+impl TrainConfig {
+    pub fn total_steps(&self) -> usize {
+        (self.triplet_epochs + self.trinomial_epochs) * self.epoch_steps
+    }
+
+    pub fn checkpoint_dir(&self) -> PathBuf {
+        self.checkpoint
+            .clone()
+            .unwrap_or_else(|| self.out.with_extension("ckpt"))
+    }
+
+    /// A fingerprint of everything that shapes the run (not where it is
+    /// written): a checkpoint resumes only the run that wrote it.
+    pub fn fingerprint(&self) -> String {
+        let mut c = self.clone();
+        c.out = PathBuf::new();
+        c.checkpoint = None;
+        let text = serde_json::to_string(&c).expect("config serializes");
+        let h = text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        });
+        format!("{h:016x}")
     }
 }
 
 /// What the loop reports as it goes.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
+    Resumed {
+        step: usize,
+        path: PathBuf,
+    },
     Step {
         step: usize,
         total: usize,
         loss: f32,
         seconds: f64,
+        /// A digest of the examples drawn for this step (before mining):
+        /// the same step draws the same batch in every run.
+        batch: u64,
     },
     Validation {
         step: usize,
         recall: Recall,
     },
+    Checkpoint {
+        step: usize,
+        path: PathBuf,
+    },
     Saved {
         path: PathBuf,
     },
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("invalid training configuration: {0}")]
+    Config(String),
+    #[error(transparent)]
+    Model(#[from] rewag_net::ModelError),
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
 }
 
 /// A square validation grid of `side` metres centred in the city.
@@ -108,6 +167,11 @@ pub fn validation_grid(city: &City, side: f64, tile: f64) -> TileGrid {
     )
     .expect("positive size");
     TileGrid::new(area, tile).expect("grid")
+}
+
+/// The optimizer every run uses (Adam, burn's defaults).
+pub fn optimizer() -> ModuleOptimizer {
+    AdamConfig::new().init()
 }
 
 /// The model on the plain CPU device, for inference and saving without
@@ -138,12 +202,9 @@ fn validate(model: &Model, cfg: &TrainConfig, val: &City) -> Recall {
     )
 }
 
-/// Trains and saves the model; returns the last validation.
-pub fn train(
-    cfg: &TrainConfig,
-    mut report: impl FnMut(Event),
-) -> Result<Option<Recall>, rewag_net::ModelError> {
-    let cities: Vec<City> = (0..cfg.cities.max(1) as u64)
+/// The training cities: `cfg.city` and the next seeds, alternating style.
+pub fn training_cities(cfg: &TrainConfig) -> Result<Vec<City>, TrainError> {
+    (0..cfg.cities.max(1) as u64)
         .map(|k| {
             let flip = if cfg.city.style == Style::Grid {
                 Style::Organic
@@ -156,45 +217,127 @@ pub fn train(
                 style,
                 ..cfg.city
             })
+            .map_err(|e| TrainError::Config(e.to_string()))
         })
-        .collect::<Result<_, _>>()
-        .map_err(|e| rewag_net::ModelError::Config(e.to_string()))?;
-    let val =
-        City::new(cfg.validation_city).map_err(|e| rewag_net::ModelError::Config(e.to_string()))?;
+        .collect()
+}
+
+fn seeded(seed: u64, a: u64, b: u64) -> Pcg64Mcg {
+    Pcg64Mcg::seed_from_u64(
+        seed.wrapping_mul(1_000_003)
+            .wrapping_add(a.wrapping_mul(0x9e37_79b9_7f4a_7c15))
+            .wrapping_add(b),
+    )
+}
+
+/// The examples of step `step`: each has its own generator, so a batch is
+/// the same for any number of threads and after any resume.
+pub fn batch_at(cfg: &TrainConfig, cities: &[City], step: usize) -> Vec<(usize, Example)> {
+    (0..cfg.batch)
+        .into_par_iter()
+        .map(|i| {
+            let k = step * cfg.batch + i;
+            let mut rng = seeded(cfg.seed, 1, k as u64);
+            let c = k % cities.len();
+            let mut e = example(&cities[c], &cfg.pairs, &mut rng);
+            if cfg.fancy_pca > 0.0 {
+                e.ground = crate::fancy_pca::augment(&e.ground, cfg.fancy_pca, &mut rng);
+            }
+            (c, e)
+        })
+        .collect()
+}
+
+/// FNV-1a over each example's city, position, heading and tile offsets.
+pub fn batch_digest(batch: &[(usize, Example)]) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    let mut eat = |v: u64| {
+        for b in v.to_le_bytes() {
+            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for (c, e) in batch {
+        eat(*c as u64);
+        for v in [
+            e.position.x,
+            e.position.y,
+            e.heading,
+            e.positive_offset[0],
+            e.positive_offset[1],
+            e.semi_offset[0],
+            e.semi_offset[1],
+        ] {
+            eat(v.to_bits());
+        }
+    }
+    h
+}
+
+/// Trains (resuming from the checkpoint when `resume` and one exists) and
+/// saves the model; returns the last validation.
+pub fn train(
+    cfg: &TrainConfig,
+    resume: bool,
+    mut report: impl FnMut(Event),
+) -> Result<Option<Recall>, TrainError> {
+    if cfg.epoch_steps == 0 || cfg.batch < 2 {
+        return Err(TrainError::Config(
+            "epoch_steps must be ≥ 1 and batch ≥ 2 (in-batch negatives)".into(),
+        ));
+    }
+    let cities = training_cities(cfg)?;
+    let val = City::new(cfg.validation_city).map_err(|e| TrainError::Config(e.to_string()))?;
     let device = Device::flex().autodiff();
-    let mut model = Model::new(cfg.net.clone(), &device, cfg.seed)?;
-    let mut opt = AdamConfig::new().init();
-    let total = cfg.triplet_steps + cfg.trinomial_steps;
+    let ckpt = cfg.checkpoint_dir();
+    let fingerprint = cfg.fingerprint();
+    let (first, mut model, mut opt) = match resume
+        .then(|| checkpoint::load(&ckpt, &fingerprint, &cfg.net, &device))
+        .transpose()?
+        .flatten()
+    {
+        Some(r) => {
+            report(Event::Resumed {
+                step: r.step,
+                path: ckpt.clone(),
+            });
+            (r.step, r.model, r.optimizer)
+        }
+        None => (
+            0,
+            Model::new(cfg.net.clone(), &device, cfg.seed)?,
+            optimizer(),
+        ),
+    };
+    let total = cfg.total_steps();
     let mut last = None;
+    let mut pool = None;
     let start = std::time::Instant::now();
-    for step in 0..total {
-        // Each example has its own generator: the batch is the same for any
-        // number of threads.
-        let batch: Vec<_> = (0..cfg.batch)
-            .into_par_iter()
-            .map(|i| {
-                let mut rng = Pcg64Mcg::seed_from_u64(
-                    cfg.seed
-                        .wrapping_mul(1_000_003)
-                        .wrapping_add((step * cfg.batch + i) as u64),
-                );
-                let city = &cities[(step * cfg.batch + i) % cities.len()];
-                let mut e = example(city, &cfg.pairs, &mut rng);
-                if cfg.fancy_pca > 0.0 {
-                    e.ground = crate::fancy_pca::augment(&e.ground, cfg.fancy_pca, &mut rng);
-                }
-                e
-            })
-            .collect();
-        let which = if step < cfg.triplet_steps {
+    for step in first..total {
+        let epoch = step / cfg.epoch_steps;
+        if cfg.mining_pool > 0 && (step % cfg.epoch_steps == 0 || pool.is_none()) {
+            let plain = inference_copy(&model);
+            pool = Some(Pool::draw(&plain, &cities, cfg, epoch));
+        }
+        let mut batch = batch_at(cfg, &cities, step);
+        let digest = batch_digest(&batch);
+        if let Some(pool) = &pool {
+            let plain = inference_copy(&model);
+            pool.mine(
+                &plain,
+                &mut batch,
+                cfg,
+                &mut seeded(cfg.seed, 3, step as u64),
+            );
+        }
+        let batch: Vec<Example> = batch.into_iter().map(|(_, e)| e).collect();
+        let which = if epoch < cfg.triplet_epochs {
             Loss::Triplet {
                 alpha: cfg.triplet_alpha,
             }
         } else {
             Loss::Trinomial(cfg.trinomial)
         };
-        let mut rng = Pcg64Mcg::seed_from_u64(cfg.seed ^ step as u64);
-        let l = loss(&model, &batch, which, &mut rng);
+        let l = loss(&model, &batch, which, &mut seeded(cfg.seed, 2, step as u64));
         let value = l
             .clone()
             .into_data()
@@ -208,15 +351,22 @@ pub fn train(
             total,
             loss: value,
             seconds: start.elapsed().as_secs_f64(),
+            batch: digest,
         });
-        if cfg.validation_every > 0 && ((step + 1) % cfg.validation_every == 0 || step + 1 == total)
-        {
-            let r = validate(&model, cfg, &val);
-            report(Event::Validation {
+        if (step + 1) % cfg.epoch_steps == 0 || step + 1 == total {
+            if cfg.validation_queries > 0 {
+                let r = validate(&model, cfg, &val);
+                report(Event::Validation {
+                    step: step + 1,
+                    recall: r,
+                });
+                last = Some(r);
+            }
+            checkpoint::save(&ckpt, step + 1, &fingerprint, &model, &opt)?;
+            report(Event::Checkpoint {
                 step: step + 1,
-                recall: r,
+                path: ckpt.clone(),
             });
-            last = Some(r);
         }
     }
     if let Some(dir) = cfg.out.parent() {
@@ -227,10 +377,114 @@ pub fn train(
             })
         })?;
     }
-    let plain = inference_copy(&model);
-    plain.save(&cfg.out)?;
+    inference_copy(&model).save(&cfg.out)?;
     report(Event::Saved {
         path: cfg.out.clone(),
     });
     Ok(last)
+}
+
+/// The hard-negative pool of one epoch: tiles centred near roads of the
+/// training cities, with the current model's descriptors.
+struct Pool {
+    tiles: Vec<(usize, Enu, RgbImage)>,
+    descriptors: Vec<f32>,
+}
+
+impl Pool {
+    fn draw(model: &Model, cities: &[City], cfg: &TrainConfig, epoch: usize) -> Self {
+        let t = cfg.pairs.tile_side;
+        let px = cfg.pairs.tile_px;
+        let tiles: Vec<(usize, Enu, RgbImage)> = (0..cfg.mining_pool)
+            .into_par_iter()
+            .map(|k| {
+                let mut rng = seeded(cfg.seed, 4 + epoch as u64, k as u64);
+                let c = k % cities.len();
+                let p = road_position(&cities[c], &mut rng);
+                let centre = Enu::new(
+                    p.x + rng.random_range(-0.5..0.5) * t,
+                    p.y + rng.random_range(-0.5..0.5) * t,
+                );
+                let view = OverheadView {
+                    centre,
+                    metres_per_pixel: t / f64::from(px),
+                    width: px,
+                    height: px,
+                };
+                (c, centre, cities[c].overhead(&view, Condition::Sunny))
+            })
+            .collect();
+        let c = &model.config;
+        let mut descriptors = Vec::with_capacity(tiles.len() * c.descriptor_dim());
+        for chunk in tiles.chunks(64) {
+            let refs: Vec<&RgbImage> = chunk.iter().map(|(_, _, img)| img).collect();
+            let d = model.satellite(preprocess::batch(
+                &refs,
+                c.sat_size,
+                c.normalization,
+                &model.device,
+            ));
+            descriptors.extend_from_slice(
+                d.into_data()
+                    .convert::<f32>()
+                    .as_slice::<f32>()
+                    .expect("f32"),
+            );
+        }
+        Self { tiles, descriptors }
+    }
+
+    /// Replaces each example's hard negative by the pool tile it scores
+    /// highest (at a random in-tile offset, as a particle there would see
+    /// it), among tiles at least a tile side from its pose.
+    fn mine(
+        &self,
+        model: &Model,
+        batch: &mut [(usize, Example)],
+        cfg: &TrainConfig,
+        rng: &mut impl Rng,
+    ) {
+        let c = &model.config;
+        let dim = c.descriptor_dim();
+        let t = cfg.pairs.tile_side;
+        let grounds: Vec<&RgbImage> = batch.iter().map(|(_, e)| &e.ground).collect();
+        let features = model.net.ground_backbone.forward(preprocess::batch(
+            &grounds,
+            c.ground_size,
+            c.normalization,
+            &model.device,
+        ));
+        let [b, ch, h, w] = features.dims();
+        let features = features.reshape([b, ch, h * w]);
+        for (i, (city, e)) in batch.iter_mut().enumerate() {
+            let frame = GroundFrame {
+                features: features.clone().narrow(0, i, 1).reshape([ch, h * w]),
+            };
+            let scorer = FrameScorer::new(model.pose_basis(&frame));
+            let u = c.pose.encode(
+                e.heading as f32,
+                rng.random_range(-0.5..0.5),
+                rng.random_range(-0.5..0.5),
+            );
+            let best = self
+                .tiles
+                .iter()
+                .enumerate()
+                .filter(|(_, (pc, centre, _))| {
+                    *pc != *city
+                        || (centre.x - e.position.x)
+                            .abs()
+                            .max((centre.y - e.position.y).abs())
+                            >= t
+                })
+                .map(|(j, _)| {
+                    let coef = scorer.tile(&self.descriptors[j * dim..(j + 1) * dim]);
+                    (j, scorer.similarity(&coef, u))
+                })
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((j, _)) = best {
+                e.hard = self.tiles[j].2.clone();
+            }
+        }
+    }
 }

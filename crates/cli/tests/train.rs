@@ -1,0 +1,143 @@
+//! `rewag train` killed mid-epoch resumes from its checkpoint and ends with
+//! exactly the model an uninterrupted run makes: no batch repeated or
+//! skipped, Adam's state and the mining pool restored.
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const TINY: &str = r#"
+seed = 3
+batch = 4
+learning_rate = 1e-3
+epoch_steps = 15
+triplet_epochs = 2
+trinomial_epochs = 2
+validation_queries = 0
+mining_pool = 12
+cities = 2
+
+[city]
+seed = 11
+style = "grid"
+size = 800.0
+
+[validation_city]
+seed = 12
+style = "organic"
+size = 600.0
+
+[pairs]
+tile_side = 60.0
+tile_px = 32
+ground_size = [32, 16]
+
+[net]
+heads = 2
+pose = "full"
+sat_size = [32, 32]
+ground_size = [16, 32]
+normalization = "image_net"
+
+[net.backbone]
+kind = "small"
+layers = [{ conv = 4 }, "pool", { conv = 8 }, "pool"]
+"#;
+
+fn config(dir: &Path, name: &str) -> std::path::PathBuf {
+    let p = dir.join(format!("{name}.toml"));
+    let out = dir.join(format!("{name}.safetensors"));
+    std::fs::write(&p, format!("out = {:?}\n{TINY}", out.to_str().unwrap())).unwrap();
+    p
+}
+
+fn train(cfg: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_rewag"));
+    c.args(["train", "--config", cfg.to_str().unwrap()]);
+    c
+}
+
+#[test]
+fn killed_training_resumes_where_it_stopped() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = config(dir.path(), "whole");
+    let out = train(&whole).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    // Kill the second run a few steps after its first checkpoint.
+    let cut = config(dir.path(), "cut");
+    let mut child = train(&cut).stderr(Stdio::piped()).spawn().unwrap();
+    let stderr = BufReader::new(child.stderr.take().unwrap());
+    let start = Instant::now();
+    let mut seen_checkpoint = false;
+    for line in stderr.lines() {
+        let line = line.unwrap();
+        if line.starts_with("checkpoint at step 15") {
+            seen_checkpoint = true;
+        }
+        // The next progress line is step 20, mid-epoch 2.
+        if seen_checkpoint && line.contains("step     20/60") {
+            child.kill().unwrap();
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(300), "training hangs");
+    }
+    let status = child.wait().unwrap();
+    assert!(seen_checkpoint, "no checkpoint was reported");
+    assert!(!status.success(), "the run finished before it was killed");
+    assert!(
+        !dir.path().join("cut.safetensors").exists(),
+        "a killed run must not leave a final model"
+    );
+
+    let resumed = train(&cut).output().unwrap();
+    let log = String::from_utf8_lossy(&resumed.stderr);
+    assert!(resumed.status.success(), "{log}");
+    assert!(
+        log.contains("at step 15"),
+        "did not resume at the checkpoint:\n{log}"
+    );
+    assert!(
+        !log.contains("step     10/60"),
+        "repeated steps before the checkpoint:\n{log}"
+    );
+    // The log reads as one run: each step once, with the same batch.
+    let steps = |name: &str| -> Vec<(String, String)> {
+        std::fs::read_to_string(dir.path().join(format!("{name}.steps.csv")))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (f[0].to_string(), f[3].to_string())
+            })
+            .collect()
+    };
+    let (ws, cs) = (steps("whole"), steps("cut"));
+    assert_eq!(ws.len(), 60);
+    assert_eq!(ws, cs);
+    let a = std::fs::read(dir.path().join("whole.safetensors")).unwrap();
+    let b = std::fs::read(dir.path().join("cut.safetensors")).unwrap();
+    assert!(
+        a == b,
+        "the resumed run's model differs from the uninterrupted one"
+    );
+
+    // A checkpoint of another configuration is refused, not silently used.
+    let text = std::fs::read_to_string(&cut)
+        .unwrap()
+        .replace("seed = 3", "seed = 4");
+    std::fs::write(&cut, text).unwrap();
+    let other = train(&cut).output().unwrap();
+    assert!(!other.status.success());
+    assert!(
+        String::from_utf8_lossy(&other.stderr).contains("another training configuration"),
+        "{}",
+        String::from_utf8_lossy(&other.stderr)
+    );
+}
