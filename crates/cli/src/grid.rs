@@ -27,7 +27,7 @@ pub struct AreaArgs {
     tile_side: f64,
 }
 
-fn numbers<const N: usize>(flag: &str, text: &str) -> Result<[f64; N]> {
+pub fn numbers<const N: usize>(flag: &str, text: &str) -> Result<[f64; N]> {
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
     if parts.len() != N {
         bail!("--{flag} wants {N} comma-separated numbers, got {text:?}");
@@ -41,12 +41,21 @@ fn numbers<const N: usize>(flag: &str, text: &str) -> Result<[f64; N]> {
     Ok(out)
 }
 
-fn latlon(flag: &str, text: &str) -> Result<LatLon> {
+pub fn latlon(flag: &str, text: &str) -> Result<LatLon> {
     let [lat, lon] = numbers::<2>(flag, text)?;
     LatLon::new(lat, lon).with_context(|| format!("--{flag} {text}"))
 }
 
 impl AreaArgs {
+    pub fn tile_side(&self) -> f64 {
+        self.tile_side
+    }
+
+    /// Whether an area was given at all.
+    pub fn given(&self) -> bool {
+        self.origin.is_some() || self.bbox.is_some()
+    }
+
     pub fn grid(&self) -> Result<TileGrid> {
         let area = match (&self.origin, &self.bbox) {
             (_, Some(b)) => {

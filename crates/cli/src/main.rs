@@ -4,7 +4,12 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod db;
+mod demo;
+mod eval;
 mod grid;
+mod localize;
+mod source;
 mod train;
 mod world;
 
@@ -34,6 +39,17 @@ enum Command {
     World(world::WorldArgs),
     /// Train the pose-aware Siamese network on a synthetic city (TOML config).
     Train(train::TrainArgs),
+    /// Compute the tile descriptors of a search area with a model, into a
+    /// memory-mapped database file (resumes an interrupted build).
+    BuildDb(db::BuildDbArgs),
+    /// Localize a sequence of camera frames against a database: track,
+    /// per-step table and figures.
+    Localize(localize::LocalizeArgs),
+    /// The main job: a synthetic city, its database and a drive, localized
+    /// with the shipped weights; prints the paper-style table.
+    Demo(demo::DemoArgs),
+    /// The paper's experiments on synthetic cities, as tables.
+    Eval(eval::EvalArgs),
     /// Measure whole pipelines: medians, and ratios against a reference run
     /// in the same process.
     Bench(bench::BenchArgs),
@@ -45,6 +61,10 @@ fn main() -> Result<()> {
         Command::Locate(a) => grid::locate(a),
         Command::World(a) => world::run(a),
         Command::Train(a) => train::run(a),
+        Command::BuildDb(a) => db::run(a),
+        Command::Localize(a) => localize::run(a),
+        Command::Demo(a) => demo::run(a),
+        Command::Eval(a) => eval::run(a),
         Command::Bench(a) => bench::run(a),
     }
 }

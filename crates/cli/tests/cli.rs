@@ -10,17 +10,16 @@ fn rewag(args: &[&str]) -> std::process::Output {
 }
 
 #[test]
-fn help_lists_only_working_subcommands() {
+fn help_lists_every_subcommand() {
     let out = rewag(&["--help"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
-    for cmd in ["grid", "locate", "world", "train", "bench"] {
-        assert!(text.contains(cmd), "{cmd} missing from --help");
-    }
-    for later in ["demo", "build-db", "localize", "eval"] {
+    for cmd in [
+        "grid", "locate", "world", "train", "build-db", "localize", "demo", "eval", "bench",
+    ] {
         assert!(
-            !text.lines().any(|l| l.trim_start().starts_with(later)),
-            "{later} is listed but not built yet"
+            text.lines().any(|l| l.trim_start().starts_with(cmd)),
+            "{cmd} missing from --help"
         );
     }
 }

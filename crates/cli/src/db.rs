@@ -1,0 +1,102 @@
+//! `rewag build-db`: tile descriptors of a search area for one model.
+
+use crate::source::SourceArgs;
+use anyhow::{Context, Result};
+use burn::tensor::Device;
+use clap::Args;
+use rewag_db::{build, BuildOptions, Database, Progress};
+use rewag_geo::TileGrid;
+use rewag_net::Model;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Args, Debug)]
+pub struct BuildDbArgs {
+    /// The model file (e.g. models/synthetic-small.safetensors).
+    #[arg(long)]
+    model: PathBuf,
+    /// The database file to write (safetensors).
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    source: SourceArgs,
+    /// Tile resolution, pixels (default: the model's satellite input).
+    #[arg(long)]
+    tile_px: Option<u32>,
+    /// Tiles per batch (and per resumable piece).
+    #[arg(long, default_value_t = 64)]
+    batch: usize,
+}
+
+pub fn load_model(path: &Path) -> Result<Model> {
+    Model::load(path, None, &Device::flex())
+        .with_context(|| format!("loading the model {}", path.display()))
+}
+
+/// Prints build progress to stderr, about every 5%.
+pub fn progress_printer(what: &str) -> impl FnMut(Progress) + '_ {
+    let start = Instant::now();
+    let mut last = usize::MAX;
+    move |p: Progress| {
+        let pct = (100 * p.done).checked_div(p.total).unwrap_or(100);
+        if p.done == p.resumed && p.resumed > 0 && last == usize::MAX {
+            eprintln!(
+                "{what}: resuming an interrupted build, {} of {} tiles done",
+                p.resumed, p.total
+            );
+        }
+        if last == usize::MAX || pct / 5 != last / 5 || p.done == p.total {
+            let rate = (p.done - p.resumed) as f64 / start.elapsed().as_secs_f64().max(1e-9);
+            let eta = (p.total - p.done) as f64 / rate.max(1e-9);
+            eprintln!(
+                "{what}: {:>6}/{} tiles ({pct:>3}%)  {rate:.0} tiles/s  ETA {eta:.0} s",
+                p.done, p.total
+            );
+            last = pct;
+        }
+    }
+}
+
+/// Builds the database of `grid` from `source` with `model`.
+pub fn build_db(
+    out: &Path,
+    model: &Model,
+    source: &mut dyn rewag_data::sources::SatelliteSource,
+    grid: TileGrid,
+    tile_px: Option<u32>,
+    batch: usize,
+) -> Result<Database> {
+    let tile_px = tile_px.unwrap_or(model.config.sat_size[1] as u32);
+    build(
+        out,
+        model,
+        source,
+        grid,
+        BuildOptions { tile_px, batch },
+        progress_printer("build-db"),
+    )
+    .with_context(|| format!("building {}", out.display()))
+}
+
+pub fn run(a: BuildDbArgs) -> Result<()> {
+    let model = load_model(&a.model)?;
+    let city = a.source.city.build()?;
+    let grid = a.source.grid(city.as_ref())?;
+    let mut source = a.source.open(city.as_ref())?;
+    eprintln!(
+        "build-db: {} × {} tiles of {} m from {}",
+        grid.cols(),
+        grid.rows(),
+        grid.tile_side(),
+        source.describe()
+    );
+    let db = build_db(&a.out, &model, source.as_mut(), grid, a.tile_px, a.batch)?;
+    println!(
+        "wrote {}: {} tiles × {} floats, model {}",
+        a.out.display(),
+        db.len(),
+        db.meta().dim,
+        db.meta().model_hash
+    );
+    Ok(())
+}

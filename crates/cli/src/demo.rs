@@ -1,0 +1,164 @@
+//! `rewag demo`: the whole pipeline on a synthetic city the model never
+//! saw, with the shipped weights.
+
+use crate::db::{build_db, load_model};
+use crate::localize::{city_map, localize_and_write, DriveArgs, OutputArgs};
+use crate::source::CitySource;
+use anyhow::{Context, Result};
+use clap::Args;
+use rewag_filter::Initialization;
+use rewag_geo::{Enu, TileGrid};
+use rewag_localize::output;
+use rewag_world::{City, CityConfig, Condition, Style};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The shipped model, found from the working directory or the checkout.
+pub fn default_model(name: &str) -> PathBuf {
+    let here = Path::new("models").join(name);
+    if here.exists() {
+        return here;
+    }
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../models")
+        .join(name)
+}
+
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// The model (default: the shipped models/synthetic-small.safetensors).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Output folder: database, track, table and figures.
+    #[arg(long, default_value = "out/demo")]
+    out: PathBuf,
+    /// Demo city seed (the shipped model was trained on seeds 101–116).
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Side of the demo city, kilometres.
+    #[arg(long, default_value_t = 3.0)]
+    size_km: f64,
+    /// Frames of the drive (30 m apart).
+    #[arg(long, default_value_t = 150)]
+    frames: usize,
+    /// Prior centre offset from the true start, metres east and north.
+    #[arg(long, default_value = "900,-900", allow_hyphen_values = true)]
+    prior_offset: String,
+    /// Prior standard deviation, metres.
+    #[arg(long, default_value_t = 900.0)]
+    sigma: f64,
+    /// Number of particles.
+    #[arg(long, default_value_t = 30_000)]
+    particles: usize,
+}
+
+pub fn run(a: DemoArgs) -> Result<()> {
+    let start = Instant::now();
+    let model_path = a
+        .model
+        .clone()
+        .unwrap_or_else(|| default_model("synthetic-small.safetensors"));
+    let model = load_model(&model_path)?;
+    let city = City::new(CityConfig {
+        seed: a.seed,
+        style: Style::Grid,
+        size: a.size_km * 1000.0,
+        origin: None,
+    })
+    .context("building the demo city")?;
+    let grid = TileGrid::new(*city.area(), TileGrid::DEFAULT_TILE_SIDE)?;
+    eprintln!(
+        "[1/3] database: {} × {} tiles of 60 m over a {} km grid city (seed {})",
+        grid.cols(),
+        grid.rows(),
+        a.size_km,
+        a.seed
+    );
+    let db_path = a.out.join(format!(
+        "city-{}-{}.db.safetensors",
+        a.seed,
+        &model.hash()[..12]
+    ));
+    let db = build_db(
+        &db_path,
+        &model,
+        &mut CitySource { city: &city },
+        grid,
+        None,
+        64,
+    )?;
+    let drive_args = DriveArgs {
+        drive_seed: a.seed,
+        frames: a.frames,
+        spacing: 30.0,
+        fov: 90.0,
+        condition: Condition::Sunny,
+        mount_yaw: 0.0,
+        odometry_sigma: 0.02,
+        compass_sigma: 3.6,
+    };
+    let drive = drive_args.drive(&city)?;
+    let [e, n] = crate::grid::numbers::<2>("prior-offset", &a.prior_offset)?;
+    let t0 = drive.frames[0].truth.position;
+    let prior = Initialization::Gaussian {
+        centre: Enu::new(t0.x + e, t0.y + n),
+        sigma: a.sigma,
+    };
+    eprintln!(
+        "[2/3] localizing {} frames (90° FOV, 2% odometry, 3.6° compass noise), {} particles, prior {:.0} m off with σ {} m",
+        drive.frames.len(),
+        a.particles,
+        (e * e + n * n).sqrt(),
+        a.sigma
+    );
+    let map = city_map(&city, &grid, 1024);
+    let config = crate::localize::FilterArgs {
+        particles: a.particles,
+        similarity_sigma: 0.1,
+        multinomial_every_step: false,
+        seed: a.seed,
+    }
+    .config();
+    let outputs = OutputArgs {
+        out: a.out.clone(),
+        clouds: Vec::new(),
+    };
+    let (steps, summary) = localize_and_write(
+        &model,
+        &db,
+        &config,
+        prior,
+        drive.frames.len(),
+        |k| Ok(drive_args.frame(&city, &drive, k, &model)),
+        Some(&map),
+        &outputs,
+    )?;
+    let summary = summary.context("the synthetic drive has truth")?;
+    eprintln!("[3/3] done in {:.0} s", start.elapsed().as_secs_f64());
+    println!("{}", output::table_header());
+    println!(
+        "{}",
+        output::table_row(&format!("demo: grid city seed {}", a.seed), &summary)
+    );
+    let n = steps.len().max(1) as f64;
+    let ms = |f: fn(&rewag_localize::Timing) -> std::time::Duration| {
+        steps
+            .iter()
+            .map(|s| f(&s.timing).as_secs_f64())
+            .sum::<f64>()
+            / n
+            * 1e3
+    };
+    println!(
+        "per frame: backbone {:.2} ms, shortcut {:.2} ms, filter {:.2} ms ({} particles)",
+        ms(|t| t.backbone),
+        ms(|t| t.shortcut),
+        ms(|t| t.filter),
+        a.particles
+    );
+    println!(
+        "{} — figures: track.png, error.png, particles-*.png; track: track.csv, track.geojson, track.gpx",
+        a.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,300 @@
+//! `rewag eval`: the paper's experiments on synthetic cities, printed in
+//! the paper's columns (final error, final std, convergence time, average
+//! error). Each experiment is one command; runs differ by drive seed.
+
+use crate::db::{build_db, load_model};
+use crate::demo::default_model;
+use crate::localize::{run_frames, DriveArgs, FilterArgs};
+use crate::source::CitySource;
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
+use rewag_filter::{Initialization, RunSummary};
+use rewag_geo::{Enu, TileGrid};
+use rewag_localize::output;
+use rewag_net::Model;
+use rewag_world::{City, CityConfig, Condition, Style};
+use std::path::PathBuf;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Experiment {
+    /// Grid city ≥ 10 km², 90° FOV, prior 1.3 km off with σ 900 m.
+    C1,
+    /// As C-1 with the prior 600 m off, σ 300 m.
+    C3,
+    /// Organic city with a river, 72° FOV, overcast, camera mounted at 30°.
+    Boston,
+    /// A small area of 32 × 32 tiles, prior 80 m off.
+    Kitti,
+    /// C-1 with the pose-aware, heading-only and no-pose models.
+    Pose,
+    /// C-1 with systematic resampling at ESS < 98% vs multinomial every step.
+    Resampling,
+    /// Boston-like with and without Fancy PCA in training.
+    FancyPca,
+}
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// Which experiment.
+    experiment: Experiment,
+    /// Drive seeds to run (one table row each, then their mean).
+    #[arg(long, default_value_t = 3)]
+    runs: u64,
+    /// Folder for the databases (reused across runs and experiments).
+    #[arg(long, default_value = "out/eval")]
+    out: PathBuf,
+    /// The pose-aware model.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// The model without pose input (for `pose`).
+    #[arg(long)]
+    nopose_model: Option<PathBuf>,
+    /// The heading-only model (for `pose`; skipped when absent).
+    #[arg(long)]
+    heading_model: Option<PathBuf>,
+    /// The model trained without Fancy PCA (for `fancy-pca`).
+    #[arg(long)]
+    no_pca_model: Option<PathBuf>,
+    /// Number of particles.
+    #[arg(long, default_value_t = 30_000)]
+    particles: usize,
+}
+
+/// One experimental setting.
+#[derive(Debug, Clone)]
+struct Scenario {
+    city: CityConfig,
+    frames: usize,
+    fov: f64,
+    condition: Condition,
+    mount_yaw: f64,
+    prior_distance: f64,
+    sigma: f64,
+}
+
+impl Scenario {
+    fn c1() -> Self {
+        Self {
+            city: CityConfig {
+                seed: 31,
+                style: Style::Grid,
+                size: 3400.0,
+                origin: None,
+            },
+            frames: 200,
+            fov: 90.0,
+            condition: Condition::Sunny,
+            mount_yaw: 0.0,
+            prior_distance: 1300.0,
+            sigma: 900.0,
+        }
+    }
+    fn c3() -> Self {
+        Self {
+            prior_distance: 600.0,
+            sigma: 300.0,
+            frames: 150,
+            ..Self::c1()
+        }
+    }
+    fn boston() -> Self {
+        Self {
+            city: CityConfig {
+                seed: 41,
+                style: Style::Organic,
+                size: 3400.0,
+                origin: None,
+            },
+            frames: 200,
+            fov: 72.0,
+            condition: Condition::Overcast,
+            mount_yaw: 30.0,
+            prior_distance: 1300.0,
+            sigma: 500.0,
+        }
+    }
+    fn kitti() -> Self {
+        Self {
+            city: CityConfig {
+                seed: 51,
+                style: Style::Organic,
+                size: 32.0 * 60.0,
+                origin: None,
+            },
+            frames: 34,
+            fov: 90.0,
+            condition: Condition::Sunny,
+            mount_yaw: 0.0,
+            prior_distance: 80.0,
+            sigma: 80.0,
+        }
+    }
+}
+
+struct Evaluator {
+    out: PathBuf,
+    runs: u64,
+    particles: usize,
+}
+
+impl Evaluator {
+    /// Mean over runs of one (scenario, model, filter) combination,
+    /// printing each run's row.
+    fn run(
+        &self,
+        name: &str,
+        s: &Scenario,
+        model: &Model,
+        multinomial: bool,
+    ) -> Result<RunSummary> {
+        let city = City::new(s.city).context("building the city")?;
+        let grid = TileGrid::new(*city.area(), TileGrid::DEFAULT_TILE_SIDE)?;
+        let db_path = self.out.join(format!(
+            "{:?}-{}-{}-{}.db.safetensors",
+            s.city.style,
+            s.city.seed,
+            s.city.size,
+            &model.hash()[..12]
+        ));
+        let db = build_db(
+            &db_path,
+            model,
+            &mut CitySource { city: &city },
+            grid,
+            None,
+            64,
+        )?;
+        let mut rows = Vec::new();
+        for run in 0..self.runs {
+            let drive_args = DriveArgs {
+                drive_seed: 1000 + run,
+                frames: s.frames,
+                spacing: 30.0,
+                fov: s.fov,
+                condition: s.condition,
+                mount_yaw: s.mount_yaw,
+                odometry_sigma: 0.02,
+                compass_sigma: 3.6,
+            };
+            let drive = drive_args.drive(&city)?;
+            // The prior centre lies `prior_distance` from the true start, in
+            // a direction that changes with the run.
+            let a = run as f64 * 2.4 + 0.7;
+            let t0 = drive.frames[0].truth.position;
+            let prior = Initialization::Gaussian {
+                centre: Enu::new(
+                    t0.x + s.prior_distance * a.cos(),
+                    t0.y + s.prior_distance * a.sin(),
+                ),
+                sigma: s.sigma,
+            };
+            let config = FilterArgs {
+                particles: self.particles,
+                similarity_sigma: 0.1,
+                multinomial_every_step: multinomial,
+                seed: run + 1,
+            }
+            .config();
+            let steps = run_frames(
+                model,
+                &db,
+                &config,
+                prior,
+                drive.frames.len(),
+                |k| Ok(drive_args.frame(&city, &drive, k, model)),
+                |_, _| Ok(()),
+                true,
+            )?;
+            let summary = output::summary(&steps, grid.tile_side()).context("truth is known")?;
+            println!(
+                "{}",
+                output::table_row(&format!("{name}, drive {run}"), &summary)
+            );
+            rows.push(summary);
+        }
+        let n = rows.len().max(1) as f64;
+        let converged: Vec<usize> = rows.iter().filter_map(|r| r.convergence_step).collect();
+        let mean = RunSummary {
+            steps: rows.first().map_or(0, |r| r.steps),
+            final_error: rows.iter().map(|r| r.final_error).sum::<f64>() / n,
+            final_spread: rows.iter().map(|r| r.final_spread).sum::<f64>() / n,
+            average_error: rows.iter().map(|r| r.average_error).sum::<f64>() / n,
+            // The mean convergence time only when every run converged.
+            convergence_step: (converged.len() == rows.len() && !rows.is_empty())
+                .then(|| converged.iter().sum::<usize>() / converged.len()),
+        };
+        println!("{}", output::table_row(&format!("**{name}, mean**"), &mean));
+        Ok(mean)
+    }
+}
+
+fn model_or_default(given: &Option<PathBuf>, name: &str) -> PathBuf {
+    given.clone().unwrap_or_else(|| default_model(name))
+}
+
+pub fn run(a: EvalArgs) -> Result<()> {
+    let ev = Evaluator {
+        out: a.out.clone(),
+        runs: a.runs.max(1),
+        particles: a.particles,
+    };
+    let main = load_model(&model_or_default(&a.model, "synthetic-small.safetensors"))?;
+    println!("{}", output::table_header());
+    match a.experiment {
+        Experiment::C1 => {
+            ev.run("C-1-like", &Scenario::c1(), &main, false)?;
+        }
+        Experiment::C3 => {
+            ev.run("C-3-like", &Scenario::c3(), &main, false)?;
+        }
+        Experiment::Boston => {
+            ev.run("Boston-like", &Scenario::boston(), &main, false)?;
+        }
+        Experiment::Kitti => {
+            ev.run("KITTI-like", &Scenario::kitti(), &main, false)?;
+        }
+        Experiment::Pose => {
+            ev.run("C-1, pose-aware", &Scenario::c1(), &main, false)?;
+            let heading = a.heading_model.clone();
+            if let Some(p) = heading.filter(|p| p.exists()) {
+                ev.run(
+                    "C-1, heading only",
+                    &Scenario::c1(),
+                    &load_model(&p)?,
+                    false,
+                )?;
+            } else {
+                eprintln!("(no heading-only model given: --heading-model FILE)");
+            }
+            let nopose = model_or_default(&a.nopose_model, "synthetic-small-nopose.safetensors");
+            ev.run(
+                "C-1, no pose (WAG)",
+                &Scenario::c1(),
+                &load_model(&nopose)?,
+                false,
+            )?;
+        }
+        Experiment::Resampling => {
+            ev.run(
+                "C-1, systematic at ESS < 98%",
+                &Scenario::c1(),
+                &main,
+                false,
+            )?;
+            ev.run("C-1, multinomial every step", &Scenario::c1(), &main, true)?;
+        }
+        Experiment::FancyPca => {
+            ev.run("Boston-like, Fancy PCA", &Scenario::boston(), &main, false)?;
+            let Some(p) = a.no_pca_model.clone() else {
+                bail!("give the model trained without Fancy PCA: --no-pca-model FILE");
+            };
+            ev.run(
+                "Boston-like, no Fancy PCA",
+                &Scenario::boston(),
+                &load_model(&p)?,
+                false,
+            )?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,459 @@
+//! `rewag localize`: a model, a database and a sequence of frames → a
+//! track, a per-step table and the paper's figures.
+
+use crate::db::load_model;
+use crate::grid::{latlon, numbers};
+use crate::source::CityArgs;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use image::RgbImage;
+use rewag_db::Database;
+use rewag_filter::{FilterConfig, Initialization, RunSummary, SimilarityModel};
+use rewag_geo::{Enu, TileGrid};
+use rewag_localize::{figures, output, FrameInput, Localizer, LocalizerConfig, StepRecord};
+use rewag_net::Model;
+use rewag_world::export::{save_png, write_atomic};
+use rewag_world::{Camera, City, Condition, Drive, DriveConfig};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// A synthetic drive through the city, rendered frame by frame.
+#[derive(Args, Debug, Clone)]
+pub struct DriveArgs {
+    /// Drive seed (route, odometry and compass noise).
+    #[arg(long, default_value_t = 1)]
+    pub drive_seed: u64,
+    /// Frames of the drive.
+    #[arg(long, default_value_t = 150)]
+    pub frames: usize,
+    /// Metres between frames.
+    #[arg(long, default_value_t = 30.0)]
+    pub spacing: f64,
+    /// Horizontal field of view of the camera, degrees.
+    #[arg(long, default_value_t = 90.0)]
+    pub fov: f64,
+    /// Lighting of the camera frames: sunny, overcast or dusk.
+    #[arg(long, default_value = "sunny")]
+    pub condition: Condition,
+    /// Camera yaw relative to the vehicle, degrees (known to the localizer).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub mount_yaw: f64,
+    /// Odometry noise, fraction of the displacement.
+    #[arg(long, default_value_t = 0.02)]
+    pub odometry_sigma: f64,
+    /// Compass noise, degrees.
+    #[arg(long, default_value_t = 3.6)]
+    pub compass_sigma: f64,
+}
+
+impl DriveArgs {
+    pub fn drive(&self, city: &City) -> Result<Drive> {
+        Ok(city.drive(DriveConfig {
+            seed: self.drive_seed,
+            frames: self.frames,
+            spacing: self.spacing,
+            odometry_sigma: self.odometry_sigma,
+            compass_sigma_deg: self.compass_sigma,
+            mount_yaw_deg: self.mount_yaw,
+            ..DriveConfig::default()
+        })?)
+    }
+
+    /// The camera frame of drive frame `k`, as the model sees it.
+    pub fn frame(&self, city: &City, drive: &Drive, k: usize, model: &Model) -> FrameInput {
+        let f = &drive.frames[k];
+        let [h, w] = model.config.ground_size;
+        let cam = Camera::street(
+            f.truth.position,
+            f.camera_heading,
+            self.fov,
+            w as u32,
+            h as u32,
+        );
+        FrameInput {
+            image: city.view(&cam, self.condition),
+            time: f.time,
+            odometry: f.odometry,
+            heading: f.compass + self.mount_yaw.to_radians(),
+            truth: Some(f.truth.position),
+        }
+    }
+}
+
+/// The prior over the start position.
+#[derive(Args, Debug, Clone)]
+pub struct PriorArgs {
+    /// Prior centre "LAT,LON".
+    #[arg(long, value_name = "LAT,LON", allow_hyphen_values = true)]
+    pub prior: Option<String>,
+    /// Or the prior centre as an offset "EAST,NORTH" (metres) from the true
+    /// start (synthetic drives and sequences with truth).
+    #[arg(long, value_name = "E,N", allow_hyphen_values = true)]
+    pub prior_offset: Option<String>,
+    /// Prior standard deviation, metres.
+    #[arg(long, default_value_t = 900.0)]
+    pub sigma: f64,
+    /// Or a uniform prior over the whole database area.
+    #[arg(long, conflicts_with_all = ["prior", "prior_offset"])]
+    pub uniform: bool,
+}
+
+impl PriorArgs {
+    pub fn initialization(&self, grid: &TileGrid, truth: Option<Enu>) -> Result<Initialization> {
+        if self.uniform {
+            let (min, max) = grid.bounds();
+            return Ok(Initialization::Uniform { min, max });
+        }
+        let centre = match (&self.prior, &self.prior_offset) {
+            (Some(p), None) => grid.frame().to_enu(latlon("prior", p)?),
+            (None, Some(o)) => {
+                let [e, n] = numbers::<2>("prior-offset", o)?;
+                let t =
+                    truth.context("--prior-offset needs the true start; use --prior LAT,LON")?;
+                Enu::new(t.x + e, t.y + n)
+            }
+            (None, None) => bail!("give a prior: --prior LAT,LON, --prior-offset E,N or --uniform"),
+            (Some(_), Some(_)) => bail!("give --prior or --prior-offset, not both"),
+        };
+        Ok(Initialization::Gaussian {
+            centre,
+            sigma: self.sigma,
+        })
+    }
+}
+
+/// Filter settings on the command line (the paper's values by default).
+#[derive(Args, Debug, Clone)]
+pub struct FilterArgs {
+    /// Number of particles.
+    #[arg(long, default_value_t = 30_000)]
+    pub particles: usize,
+    /// σ of the Gaussian similarity model (relative to the best particle).
+    #[arg(long, default_value_t = 0.1)]
+    pub similarity_sigma: f64,
+    /// Resample with multinomial every step instead of systematic when ESS
+    /// falls below 98% (the ablation).
+    #[arg(long)]
+    pub multinomial_every_step: bool,
+    /// Filter seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+impl FilterArgs {
+    pub fn config(&self) -> LocalizerConfig {
+        let mut filter = FilterConfig {
+            particles: self.particles,
+            seed: self.seed,
+            ..FilterConfig::default()
+        };
+        if self.multinomial_every_step {
+            filter.resampling = rewag_filter::ResamplePolicy {
+                scheme: rewag_filter::Scheme::Multinomial,
+                ess_threshold: None,
+            };
+        }
+        LocalizerConfig {
+            filter,
+            similarity: SimilarityModel::Gaussian {
+                sigma: self.similarity_sigma,
+            },
+        }
+    }
+}
+
+/// Where outputs go and which particle clouds to draw.
+#[derive(Args, Debug, Clone)]
+pub struct OutputArgs {
+    /// Folder for the track (CSV, GeoJSON, GPX) and figures (PNG).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Steps at which to draw the particle cloud, "0,10,50" (default:
+    /// first, a quarter, half and last).
+    #[arg(long, value_delimiter = ',')]
+    pub clouds: Vec<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct LocalizeArgs {
+    /// The model file.
+    #[arg(long)]
+    model: PathBuf,
+    /// The database built by `rewag build-db` with the same model.
+    #[arg(long)]
+    db: PathBuf,
+    /// The synthetic city to drive through (as given to build-db).
+    #[command(flatten)]
+    city: CityArgs,
+    #[command(flatten)]
+    drive: DriveArgs,
+    /// Or an image sequence: CSV with timestamp, image, lat, lon, heading,
+    /// odom_east, odom_north (heading and odometry required here).
+    #[arg(long, value_name = "CSV", conflicts_with = "kitti")]
+    sequence: Option<PathBuf>,
+    /// Or a KITTI raw drive folder (oxts/ and image_02/).
+    #[arg(long, value_name = "DIR")]
+    kitti: Option<PathBuf>,
+    #[command(flatten)]
+    prior: PriorArgs,
+    #[command(flatten)]
+    filter: FilterArgs,
+    #[command(flatten)]
+    output: OutputArgs,
+}
+
+fn read_image(path: &Path) -> Result<RgbImage> {
+    Ok(image::open(path)
+        .with_context(|| format!("reading {}", path.display()))?
+        .to_rgb8())
+}
+
+/// Frames from an image-sequence CSV, in the database grid's frame.
+fn sequence_frames(csv: &Path, grid: &TileGrid) -> Result<Vec<(PathBuf, FrameInput)>> {
+    let rows = rewag_data::sequence::read(csv)?;
+    rows.iter()
+        .map(|r| {
+            let heading = r.heading_deg.with_context(|| {
+                format!(
+                    "{}:{}: `heading` is needed to localize",
+                    csv.display(),
+                    r.line
+                )
+            })?;
+            let odometry = r.odometry.with_context(|| {
+                format!(
+                    "{}:{}: `odom_east`/`odom_north` are needed to localize",
+                    csv.display(),
+                    r.line
+                )
+            })?;
+            Ok((
+                r.image.clone(),
+                FrameInput {
+                    image: RgbImage::new(1, 1),
+                    time: r.timestamp,
+                    odometry,
+                    heading: heading.to_radians(),
+                    truth: Some(grid.frame().to_enu(r.position)),
+                },
+            ))
+        })
+        .collect()
+}
+
+/// Frames of a KITTI raw drive, in the database grid's frame.
+fn kitti_frames(dir: &Path, grid: &TileGrid) -> Result<Vec<(PathBuf, FrameInput)>> {
+    let drive = rewag_data::kitti::read_drive(dir)?;
+    Ok(drive
+        .frames
+        .iter()
+        .map(|f| {
+            let ll = drive.frame.to_latlon(f.position);
+            (
+                f.image.clone(),
+                FrameInput {
+                    image: RgbImage::new(1, 1),
+                    time: f.time,
+                    odometry: f.odometry,
+                    heading: f.heading,
+                    truth: Some(grid.frame().to_enu(ll)),
+                },
+            )
+        })
+        .collect())
+}
+
+/// A map of the database area for the figures: the city's overview, or
+/// nothing (a plain background) for other sources.
+pub fn city_map(city: &City, grid: &TileGrid, px: u32) -> RgbImage {
+    let (min, max) = grid.bounds();
+    let side = (max.x - min.x).max(max.y - min.y);
+    let view = rewag_world::OverheadView {
+        centre: Enu::new((min.x + max.x) / 2.0, (min.y + max.y) / 2.0),
+        metres_per_pixel: side / f64::from(px),
+        width: px,
+        height: px,
+    };
+    city.overhead(&view, Condition::Sunny)
+}
+
+/// Runs the filter over `count` frames (loaded one at a time by `frame`),
+/// calling `each` after every step; progress every 10 frames unless quiet.
+#[allow(clippy::too_many_arguments)]
+pub fn run_frames(
+    model: &Model,
+    db: &Database,
+    config: &LocalizerConfig,
+    prior: Initialization,
+    count: usize,
+    mut frame: impl FnMut(usize) -> Result<FrameInput>,
+    mut each: impl FnMut(&Localizer, &StepRecord) -> Result<()>,
+    quiet: bool,
+) -> Result<Vec<StepRecord>> {
+    let mut loc = Localizer::new(model, db, config, prior)?;
+    let mut steps = Vec::with_capacity(count);
+    let start = Instant::now();
+    for k in 0..count {
+        let f = frame(k)?;
+        let r = loc.step(&f);
+        if !quiet && (k % 10 == 0 || k + 1 == count) {
+            eprintln!(
+                "frame {:>4}/{count}  error {:>9}  spread {:>7.1} m  ESS {:>7.0}  {:.1} frames/s",
+                k + 1,
+                r.error.map_or("–".into(), |e| format!("{e:.1} m")),
+                r.estimate.spread,
+                r.estimate.ess,
+                (k + 1) as f64 / start.elapsed().as_secs_f64().max(1e-9)
+            );
+        }
+        each(&loc, &r)?;
+        steps.push(r);
+    }
+    Ok(steps)
+}
+
+/// Runs and writes every output into `out`, drawing particle clouds at
+/// `clouds` (steps) over `map`.
+#[allow(clippy::too_many_arguments)]
+pub fn localize_and_write(
+    model: &Model,
+    db: &Database,
+    config: &LocalizerConfig,
+    prior: Initialization,
+    count: usize,
+    frame: impl FnMut(usize) -> Result<FrameInput>,
+    map: Option<&RgbImage>,
+    output: &OutputArgs,
+) -> Result<(Vec<StepRecord>, Option<RunSummary>)> {
+    std::fs::create_dir_all(&output.out)
+        .with_context(|| format!("creating {}", output.out.display()))?;
+    let clouds: Vec<usize> = if output.clouds.is_empty() {
+        vec![0, count / 4, count / 2, count.saturating_sub(1)]
+    } else {
+        output.clouds.clone()
+    };
+    let grid = db.grid();
+    let bounds = grid.bounds();
+    let blank = RgbImage::from_pixel(768, 768, image::Rgb([90, 90, 90]));
+    let map = map.unwrap_or(&blank);
+    let steps = run_frames(
+        model,
+        db,
+        config,
+        prior,
+        count,
+        frame,
+        |loc, r| {
+            if clouds.contains(&r.index) {
+                let p = loc.particles();
+                let img = figures::particles(
+                    map,
+                    bounds,
+                    (0..p.len())
+                        .step_by((p.len() / 20_000).max(1))
+                        .map(|i| p.position(i)),
+                    r.truth,
+                    r.estimate.mean,
+                );
+                save_png(
+                    &output.out.join(format!("particles-{:04}.png", r.index)),
+                    &img,
+                )?;
+            }
+            Ok(())
+        },
+        false,
+    )?;
+    let o = &output.out;
+    let write = |name: &str, text: String| -> Result<()> {
+        write_atomic(&o.join(name), text.as_bytes())
+            .with_context(|| format!("writing {}", o.join(name).display()))
+    };
+    write("track.csv", output::csv(&steps))?;
+    write("track.geojson", output::geojson(&steps, grid.frame()))?;
+    write("track.gpx", output::gpx(&steps))?;
+    let truth: Vec<Enu> = steps.iter().filter_map(|r| r.truth).collect();
+    let est = output::estimates(&steps);
+    let spread: Vec<f64> = steps.iter().map(|r| r.estimate.spread).collect();
+    save_png(
+        &o.join("track.png"),
+        &figures::track(map, bounds, &truth, &est, &spread, (count / 15).max(1)),
+    )?;
+    let summary = output::summary(&steps, grid.tile_side());
+    if summary.is_some() {
+        let err: Vec<f64> = steps.iter().filter_map(|r| r.error).collect();
+        let rmse: Vec<f64> = steps.iter().filter_map(|r| r.particle_rmse).collect();
+        save_png(
+            &o.join("error.png"),
+            &figures::error_plot(&err, &rmse, grid.tile_side()),
+        )?;
+        write(
+            "summary.json",
+            serde_json::to_string_pretty(&summary).expect("summary serializes"),
+        )?;
+    }
+    Ok((steps, summary))
+}
+
+pub fn run(a: LocalizeArgs) -> Result<()> {
+    let model = load_model(&a.model)?;
+    let db = Database::open(&a.db)?;
+    db.check_model(&model)?;
+    let grid = *db.grid();
+    let config = a.filter.config();
+    let city = a.city.build()?;
+    let (steps, summary) = if let Some(city) = &city {
+        let drive = a.drive.drive(city)?;
+        let truth0 = drive.frames.first().map(|f| f.truth.position);
+        let prior = a.prior.initialization(&grid, truth0)?;
+        let map = city_map(city, &grid, 1024);
+        localize_and_write(
+            &model,
+            &db,
+            &config,
+            prior,
+            drive.frames.len(),
+            |k| Ok(a.drive.frame(city, &drive, k, &model)),
+            Some(&map),
+            &a.output,
+        )?
+    } else {
+        let frames = match (&a.sequence, &a.kitti) {
+            (Some(csv), None) => sequence_frames(csv, &grid)?,
+            (None, Some(dir)) => kitti_frames(dir, &grid)?,
+            _ => bail!(
+                "give the frames: --city SEED (synthetic drive), --sequence CSV or --kitti DIR"
+            ),
+        };
+        let prior = a
+            .prior
+            .initialization(&grid, frames.first().and_then(|f| f.1.truth))?;
+        localize_and_write(
+            &model,
+            &db,
+            &config,
+            prior,
+            frames.len(),
+            |k| {
+                let (path, f) = &frames[k];
+                Ok(FrameInput {
+                    image: read_image(path)?,
+                    ..f.clone()
+                })
+            },
+            None,
+            &a.output,
+        )?
+    };
+    println!("{}", output::table_header());
+    if let Some(s) = summary {
+        println!("{}", output::table_row("this run", &s));
+    } else if let Some(last) = steps.last() {
+        println!(
+            "final estimate {:.6}, {:.6} (spread {:.1} m) — no truth to score against",
+            last.latlon.lat, last.latlon.lon, last.estimate.spread
+        );
+    }
+    println!("wrote {}", a.output.out.display());
+    Ok(())
+}

@@ -1,0 +1,380 @@
+//! The satellite database (`DESIGN.md` §4): one unit descriptor per tile of
+//! a search area's tile grid, computed once per (area, model) and read by
+//! the localizer for every particle of every frame.
+//!
+//! On disk it is a safetensors file holding one F32 tensor `descriptors`
+//! [tiles × D] (row-major, tile index order of the grid) and, in the
+//! metadata key `rewag.db`, the grid, the tile resolution, the model's
+//! content hash and a description of the imagery. [`Database::open`]
+//! memory-maps it: opening a city-sized database costs no copy.
+//!
+//! [`build`] writes descriptors batch by batch into `<file>.partial/`, one
+//! file per batch, so memory stays bounded and a killed build resumes at
+//! the first missing batch; the finished file is assembled and renamed
+//! into place, and is byte-identical to an uninterrupted build's.
+
+use image::RgbImage;
+use memmap2::Mmap;
+use rewag_data::sources::SatelliteSource;
+use rewag_data::DataError;
+use rewag_geo::TileGrid;
+use rewag_net::{preprocess, Model};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The safetensors tensor name of the descriptors.
+pub const DESCRIPTORS: &str = "descriptors";
+const META_KEY: &str = "rewag.db";
+const VERSION: u32 = 1;
+
+#[derive(Debug, thiserror::Error)]
+pub enum DbError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: not a rewag database: {why}")]
+    Format { path: String, why: String },
+    #[error(
+        "{path}: the database was built by model {built_by}, not by this model ({model}); \
+         rebuild it with `rewag build-db`"
+    )]
+    OtherModel {
+        path: String,
+        built_by: String,
+        model: String,
+    },
+    #[error(
+        "{path}: an interrupted build of another database is here \
+         (it was for {found}); remove the folder or build that database"
+    )]
+    OtherPartial { path: String, found: String },
+    #[error("tile {index} (col {col}, row {row}): {source}")]
+    Source {
+        index: usize,
+        col: u32,
+        row: u32,
+        source: DataError,
+    },
+}
+
+/// What a database is: everything but the descriptors themselves.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DbMeta {
+    pub version: u32,
+    pub grid: TileGrid,
+    /// Resolution the tiles were rendered at before the network's resize.
+    pub tile_px: u32,
+    /// Descriptor length D.
+    pub dim: usize,
+    /// Content hash of the model that made the descriptors.
+    pub model_hash: String,
+    /// The satellite source's own description.
+    pub source: String,
+}
+
+/// An open, memory-mapped database.
+pub struct Database {
+    path: PathBuf,
+    meta: DbMeta,
+    map: Mmap,
+    start: usize,
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DbError + '_ {
+    move |source| DbError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+impl Database {
+    pub fn open(path: &Path) -> Result<Self, DbError> {
+        let p = path.display().to_string();
+        let bad = |why: String| DbError::Format {
+            path: p.clone(),
+            why,
+        };
+        let file = std::fs::File::open(path).map_err(io(path))?;
+        // SAFETY: the file is opened read-only and only read through the
+        // map; a database is replaced by rename, never rewritten in place.
+        let map = unsafe { Mmap::map(&file) }.map_err(io(path))?;
+        if map.len() < 8 {
+            return Err(bad("shorter than a safetensors header".into()));
+        }
+        let n = u64::from_le_bytes(map[..8].try_into().expect("8 bytes")) as usize;
+        let header = map
+            .get(8..8usize.saturating_add(n))
+            .ok_or_else(|| bad(format!("header of {n} bytes runs past the end")))?;
+        let header: serde_json::Value =
+            serde_json::from_slice(header).map_err(|e| bad(format!("header: {e}")))?;
+        let meta_text = header
+            .get("__metadata__")
+            .and_then(|m| m.get(META_KEY))
+            .and_then(|v| v.as_str())
+            .ok_or_else(|| bad(format!("no `{META_KEY}` metadata")))?;
+        let meta: DbMeta =
+            serde_json::from_str(meta_text).map_err(|e| bad(format!("`{META_KEY}`: {e}")))?;
+        if meta.version != VERSION {
+            return Err(bad(format!(
+                "format version {} (this build reads {VERSION})",
+                meta.version
+            )));
+        }
+        let t = header
+            .get(DESCRIPTORS)
+            .ok_or_else(|| bad(format!("no `{DESCRIPTORS}` tensor")))?;
+        let want_shape = serde_json::json!([meta.grid.len(), meta.dim]);
+        if t.get("dtype") != Some(&serde_json::json!("F32")) || t.get("shape") != Some(&want_shape)
+        {
+            return Err(bad(format!(
+                "`{DESCRIPTORS}` is {t}, expected F32 of shape {want_shape}"
+            )));
+        }
+        let offsets = t
+            .get("data_offsets")
+            .and_then(|o| o.as_array())
+            .and_then(|o| Some((o.first()?.as_u64()?, o.get(1)?.as_u64()?)))
+            .ok_or_else(|| bad("`data_offsets` missing".into()))?;
+        let start = 8 + n + offsets.0 as usize;
+        let len = 4 * meta.grid.len() * meta.dim;
+        if offsets.1 - offsets.0 != len as u64 || start + len > map.len() {
+            return Err(bad(format!(
+                "descriptor data ({} bytes at {start}) do not fit the file ({} bytes)",
+                len,
+                map.len()
+            )));
+        }
+        if !start.is_multiple_of(4) {
+            return Err(bad("descriptor data are not 4-byte aligned".into()));
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+            meta,
+            map,
+            start,
+        })
+    }
+
+    pub fn meta(&self) -> &DbMeta {
+        &self.meta
+    }
+
+    pub fn grid(&self) -> &TileGrid {
+        &self.meta.grid
+    }
+
+    pub fn len(&self) -> usize {
+        self.meta.grid.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// All descriptors, row-major [tiles × D].
+    pub fn descriptors(&self) -> &[f32] {
+        let bytes = &self.map[self.start..self.start + 4 * self.len() * self.meta.dim];
+        // SAFETY: f32 has no invalid bit patterns; `open` checked the
+        // range. `align_to` hands back only the aligned middle.
+        let (pre, floats, post) = unsafe { bytes.align_to::<f32>() };
+        assert!(pre.is_empty() && post.is_empty(), "mmap is page-aligned");
+        floats
+    }
+
+    /// The descriptor of tile `index` (grid index order).
+    pub fn descriptor(&self, index: usize) -> Option<&[f32]> {
+        let d = self.meta.dim;
+        self.descriptors().get(index * d..(index + 1) * d)
+    }
+
+    /// Refuses a model other than the one the database was built with.
+    pub fn check_model(&self, model: &Model) -> Result<(), DbError> {
+        let hash = model.hash();
+        if hash != self.meta.model_hash {
+            return Err(DbError::OtherModel {
+                path: self.path.display().to_string(),
+                built_by: self.meta.model_hash.clone(),
+                model: hash,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// How a build batches its work.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BuildOptions {
+    /// Tile images are rendered at `tile_px × tile_px`.
+    pub tile_px: u32,
+    /// Tiles per network batch, and per resumable piece.
+    pub batch: usize,
+}
+
+/// Progress of a build: tiles done (including resumed ones) of the total.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    pub done: usize,
+    pub total: usize,
+    /// Tiles found done from an interrupted build.
+    pub resumed: usize,
+}
+
+#[derive(Debug, Serialize, Deserialize, PartialEq)]
+struct PartialMeta {
+    meta: DbMeta,
+    batch: usize,
+}
+
+fn partial_dir(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".partial");
+    path.with_file_name(name)
+}
+
+/// Builds (or finishes building) the database of `grid` at `path`.
+pub fn build(
+    path: &Path,
+    model: &Model,
+    source: &mut dyn SatelliteSource,
+    grid: TileGrid,
+    options: BuildOptions,
+    mut progress: impl FnMut(Progress),
+) -> Result<Database, DbError> {
+    let c = &model.config;
+    let meta = DbMeta {
+        version: VERSION,
+        grid,
+        tile_px: options.tile_px,
+        dim: c.descriptor_dim(),
+        model_hash: model.hash(),
+        source: source.describe(),
+    };
+    let batch = options.batch.max(1);
+    let partial = partial_dir(path);
+    let pm = PartialMeta {
+        meta: meta.clone(),
+        batch,
+    };
+    let meta_path = partial.join("meta.json");
+    if meta_path.exists() {
+        let text = std::fs::read(&meta_path).map_err(io(&meta_path))?;
+        let found: Result<PartialMeta, _> = serde_json::from_slice(&text);
+        if found.as_ref().ok() != Some(&pm) {
+            return Err(DbError::OtherPartial {
+                path: partial.display().to_string(),
+                found: match found {
+                    Ok(f) => format!(
+                        "model {} over {} tiles from {}",
+                        f.meta.model_hash,
+                        f.meta.grid.len(),
+                        f.meta.source
+                    ),
+                    Err(e) => format!("an unreadable meta.json: {e}"),
+                },
+            });
+        }
+    } else {
+        std::fs::create_dir_all(&partial).map_err(io(&partial))?;
+        write_atomic(
+            &meta_path,
+            &serde_json::to_vec_pretty(&pm).expect("meta serializes"),
+        )?;
+    }
+    let total = grid.len();
+    let chunks = total.div_ceil(batch);
+    let chunk_path = |k: usize| partial.join(format!("batch-{k:07}.f32"));
+    let resumed = (0..chunks)
+        .filter(|&k| chunk_path(k).exists())
+        .map(|k| batch.min(total - k * batch))
+        .sum::<usize>();
+    let mut done = resumed;
+    progress(Progress {
+        done,
+        total,
+        resumed,
+    });
+    for k in 0..chunks {
+        let file = chunk_path(k);
+        if file.exists() {
+            continue;
+        }
+        let range = k * batch..((k + 1) * batch).min(total);
+        let images: Vec<RgbImage> = range
+            .clone()
+            .map(|i| {
+                let tile = grid.tile(i).expect("index inside the grid");
+                source
+                    .tile(&grid, tile, options.tile_px)
+                    .map_err(|e| DbError::Source {
+                        index: i,
+                        col: tile.col,
+                        row: tile.row,
+                        source: e,
+                    })
+            })
+            .collect::<Result<_, _>>()?;
+        let refs: Vec<&RgbImage> = images.iter().collect();
+        let d = model.satellite(preprocess::batch(
+            &refs,
+            c.sat_size,
+            c.normalization,
+            &model.device,
+        ));
+        let values = d.into_data().convert::<f32>();
+        let values = values.as_slice::<f32>().expect("f32 descriptors");
+        let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        write_atomic(&file, &bytes)?;
+        done += range.len();
+        progress(Progress {
+            done,
+            total,
+            resumed,
+        });
+    }
+    assemble(path, &meta, &partial, chunks, chunk_path)?;
+    std::fs::remove_dir_all(&partial).map_err(io(&partial))?;
+    Database::open(path)
+}
+
+fn assemble(
+    path: &Path,
+    meta: &DbMeta,
+    partial: &Path,
+    chunks: usize,
+    chunk_path: impl Fn(usize) -> PathBuf,
+) -> Result<(), DbError> {
+    let mut metadata = BTreeMap::new();
+    metadata.insert(
+        META_KEY.to_string(),
+        serde_json::to_string(meta).expect("meta serializes"),
+    );
+    let shape = [meta.grid.len(), meta.dim];
+    let header = rewag_net::weights::safetensors_header(&[(DESCRIPTORS, &shape)], &metadata);
+    let tmp = partial.join("assembled.safetensors");
+    let mut out = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(io(&tmp))?);
+    out.write_all(&header).map_err(io(&tmp))?;
+    for k in 0..chunks {
+        let file = chunk_path(k);
+        let mut f = std::fs::File::open(&file).map_err(io(&file))?;
+        std::io::copy(&mut f, &mut out).map_err(io(&file))?;
+    }
+    let f = out.into_inner().map_err(|e| DbError::Io {
+        path: tmp.display().to_string(),
+        source: e.into_error(),
+    })?;
+    f.sync_all().map_err(io(&tmp))?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+    }
+    std::fs::rename(&tmp, path).map_err(io(path))
+}
+
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DbError> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io(path))
+}

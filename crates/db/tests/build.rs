@@ -1,0 +1,242 @@
+//! The database: what it holds equals the model run on the source's tiles;
+//! an interrupted build resumes into the same bytes; other models and
+//! damaged files are refused with errors, not panics.
+
+use burn::tensor::Device;
+use image::RgbImage;
+use rewag_data::sources::SatelliteSource;
+use rewag_data::DataError;
+use rewag_db::{build, BuildOptions, Database, DbError};
+use rewag_geo::{Enu, SearchArea, TileGrid, TileId};
+use rewag_net::{preprocess, Backbone, Layer, Model, NetConfig, Normalization, PoseEncoding};
+use rewag_world::{City, CityConfig, Condition, Style};
+
+fn tiny() -> NetConfig {
+    NetConfig {
+        backbone: Backbone::Small {
+            layers: vec![Layer::Conv(4), Layer::Pool, Layer::Conv(8), Layer::Pool],
+        },
+        heads: 2,
+        pose: PoseEncoding::Full,
+        sat_size: [32, 32],
+        ground_size: [16, 32],
+        normalization: Normalization::ImageNet,
+    }
+}
+
+struct CityTiles<'a> {
+    city: &'a City,
+    /// Fail once this many tiles have been served (a build cut short).
+    fail_after: Option<usize>,
+    served: usize,
+}
+
+impl SatelliteSource for CityTiles<'_> {
+    fn describe(&self) -> String {
+        format!("test city {}", self.city.config().seed)
+    }
+    fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError> {
+        if self.fail_after.is_some_and(|n| self.served >= n) {
+            return Err(DataError::file(
+                std::path::Path::new("tiles"),
+                "interrupted".to_string(),
+            ));
+        }
+        self.served += 1;
+        Ok(self.city.tile(grid, tile, px, Condition::Sunny))
+    }
+}
+
+fn setup() -> (City, TileGrid, Model) {
+    let city = City::new(CityConfig {
+        seed: 5,
+        style: Style::Grid,
+        size: 900.0,
+        origin: None,
+    })
+    .unwrap();
+    let area = SearchArea::in_frame(*city.frame(), Enu::new(-300.0, -240.0), 600.0, 420.0).unwrap();
+    let grid = TileGrid::new(area, 60.0).unwrap();
+    let model = Model::new(tiny(), &Device::flex(), 9).unwrap();
+    (city, grid, model)
+}
+
+const OPTIONS: BuildOptions = BuildOptions {
+    tile_px: 32,
+    batch: 16,
+};
+
+#[test]
+fn descriptors_are_the_models_on_the_sources_tiles() {
+    let (city, grid, model) = setup();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db.safetensors");
+    let mut seen = Vec::new();
+    let mut source = CityTiles {
+        city: &city,
+        fail_after: None,
+        served: 0,
+    };
+    let db = build(&path, &model, &mut source, grid, OPTIONS, |p| {
+        seen.push(p.done)
+    })
+    .unwrap();
+    assert_eq!(db.len(), 70);
+    assert_eq!(db.meta().dim, model.config.descriptor_dim());
+    assert_eq!(db.meta().model_hash, model.hash());
+    assert_eq!(db.meta().grid, grid);
+    assert_eq!(seen.first(), Some(&0));
+    assert_eq!(seen.last(), Some(&70));
+    assert!(seen.windows(2).all(|w| w[0] < w[1]));
+    db.check_model(&model).unwrap();
+
+    // Reopened from disk, tile by tile equal to the model on that tile.
+    let db = Database::open(&path).unwrap();
+    for index in [0usize, 17, 69] {
+        let tile = grid.tile(index).unwrap();
+        let img = city.tile(&grid, tile, 32, Condition::Sunny);
+        let d = model.satellite(preprocess::batch(
+            &[&img],
+            model.config.sat_size,
+            model.config.normalization,
+            &model.device,
+        ));
+        let want = d.into_data();
+        let want = want.as_slice::<f32>().unwrap();
+        let got = db.descriptor(index).unwrap();
+        let worst = want
+            .iter()
+            .zip(got)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "tile {index}: differs by {worst}");
+        let norm: f32 = got.iter().map(|v| v * v).sum::<f32>().sqrt();
+        assert!((norm - 1.0).abs() < 1e-4, "descriptors are unit vectors");
+    }
+    assert!(db.descriptor(70).is_none());
+
+    // Another model is refused, naming both hashes.
+    let other = Model::new(tiny(), &Device::flex(), 10).unwrap();
+    match db.check_model(&other) {
+        Err(DbError::OtherModel {
+            built_by, model, ..
+        }) => {
+            assert_eq!(built_by, db.meta().model_hash);
+            assert_eq!(model, other.hash());
+        }
+        other => panic!("expected OtherModel, got {:?}", other.err()),
+    }
+}
+
+#[test]
+fn an_interrupted_build_resumes_to_the_same_bytes() {
+    let (city, grid, model) = setup();
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole.safetensors");
+    let mut source = CityTiles {
+        city: &city,
+        fail_after: None,
+        served: 0,
+    };
+    build(&whole, &model, &mut source, grid, OPTIONS, |_| {}).unwrap();
+
+    let cut = dir.path().join("cut.safetensors");
+    let mut failing = CityTiles {
+        city: &city,
+        fail_after: Some(40),
+        served: 0,
+    };
+    let err = build(&cut, &model, &mut failing, grid, OPTIONS, |_| {})
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("interrupted"), "{err}");
+    assert!(!cut.exists());
+    // Two whole batches of 16 were kept; the third is redone.
+    let mut resumed = None;
+    let mut source = CityTiles {
+        city: &city,
+        fail_after: None,
+        served: 0,
+    };
+    build(&cut, &model, &mut source, grid, OPTIONS, |p| {
+        resumed.get_or_insert(p.resumed);
+    })
+    .unwrap();
+    assert_eq!(resumed, Some(32));
+    assert_eq!(source.served, 70 - 32);
+    assert!(std::fs::read(&whole).unwrap() == std::fs::read(&cut).unwrap());
+    assert!(
+        !dir.path().join("cut.safetensors.partial").exists(),
+        "the partial folder is removed"
+    );
+
+    // A partial build of another model is not silently mixed in.
+    let other = Model::new(tiny(), &Device::flex(), 11).unwrap();
+    let mut failing = CityTiles {
+        city: &city,
+        fail_after: Some(20),
+        served: 0,
+    };
+    let third = dir.path().join("third.safetensors");
+    assert!(build(&third, &model, &mut failing, grid, OPTIONS, |_| {}).is_err());
+    let mut source = CityTiles {
+        city: &city,
+        fail_after: None,
+        served: 0,
+    };
+    match build(&third, &other, &mut source, grid, OPTIONS, |_| {}) {
+        Err(DbError::OtherPartial { found, .. }) => assert!(found.contains(&model.hash())),
+        r => panic!("expected OtherPartial, got {:?}", r.err()),
+    }
+}
+
+#[test]
+fn damaged_files_are_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = Database::open(&dir.path().join("nope.safetensors"))
+        .err()
+        .unwrap();
+    assert!(
+        missing.to_string().contains("nope.safetensors"),
+        "{missing}"
+    );
+
+    let (city, grid, model) = setup();
+    let path = dir.path().join("db.safetensors");
+    let mut source = CityTiles {
+        city: &city,
+        fail_after: None,
+        served: 0,
+    };
+    build(&path, &model, &mut source, grid, OPTIONS, |_| {}).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    for (name, damaged) in [
+        ("short", bytes[..4].to_vec()),
+        ("truncated", bytes[..bytes.len() - 100].to_vec()),
+        ("huge header", {
+            let mut b = bytes.clone();
+            b[..8].copy_from_slice(&u64::MAX.to_le_bytes());
+            b
+        }),
+        ("not json", {
+            let mut b = bytes.clone();
+            b[8] = b'#';
+            b
+        }),
+    ] {
+        let p = dir.path().join(format!("{name}.safetensors"));
+        std::fs::write(&p, damaged).unwrap();
+        let e = Database::open(&p)
+            .err()
+            .unwrap_or_else(|| panic!("{name} opened"));
+        assert!(
+            e.to_string().contains(&p.display().to_string()),
+            "{name}: {e}"
+        );
+    }
+    // A model file is not a database.
+    let m = dir.path().join("model.safetensors");
+    model.save(&m).unwrap();
+    let e = Database::open(&m).err().unwrap();
+    assert!(e.to_string().contains("rewag.db"), "{e}");
+}

@@ -1,0 +1,183 @@
+//! The per-frame loop: predict with odometry, one backbone pass, the
+//! shortcut for every particle, update, estimate.
+
+use crate::measurement::{Buffers, TileMeasurement};
+use image::RgbImage;
+use rewag_db::{Database, DbError};
+use rewag_filter::{
+    Estimate, FilterConfig, FilterError, Initialization, ParticleFilter, Particles, RecoveryReason,
+    SimilarityModel,
+};
+use rewag_geo::{Enu, LatLon};
+use rewag_net::shortcut::{FrameScorer, TileCache};
+use rewag_net::{preprocess, Model};
+use serde::{Deserialize, Serialize};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LocalizerConfig {
+    pub filter: FilterConfig,
+    /// Similarity → likelihood (paper: Gaussian, σ = 0.1).
+    pub similarity: SimilarityModel,
+}
+
+impl Default for LocalizerConfig {
+    fn default() -> Self {
+        Self {
+            filter: FilterConfig::default(),
+            similarity: SimilarityModel::Gaussian { sigma: 0.1 },
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum LocalizeError {
+    #[error(transparent)]
+    Db(#[from] DbError),
+    #[error(transparent)]
+    Filter(#[from] FilterError),
+}
+
+/// One camera frame, in the database grid's local frame.
+#[derive(Debug, Clone)]
+pub struct FrameInput {
+    pub image: RgbImage,
+    /// Seconds since the start.
+    pub time: f64,
+    /// Displacement since the previous frame (odometry), ENU metres.
+    pub odometry: Enu,
+    /// Camera heading, radians clockwise from north (compass + mount yaw).
+    pub heading: f64,
+    /// The true position, when known (for errors and figures).
+    pub truth: Option<Enu>,
+}
+
+/// Where the time of one frame went.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Timing {
+    /// Ground branch: backbone, pose basis and frame scorer.
+    pub backbone: Duration,
+    /// Tile lookup and the shortcut for every particle.
+    pub shortcut: Duration,
+    /// Prediction, likelihoods → weights, resampling, estimate.
+    pub filter: Duration,
+}
+
+/// The outcome of one frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    pub index: usize,
+    pub time: f64,
+    pub estimate: Estimate,
+    pub latlon: LatLon,
+    pub truth: Option<Enu>,
+    /// Estimate to truth, metres.
+    pub error: Option<f64>,
+    /// Weighted RMS distance of the particles to the truth, metres.
+    pub particle_rmse: Option<f64>,
+    pub resampled: bool,
+    pub recovery: Option<RecoveryReason>,
+    pub timing: Timing,
+}
+
+/// A running localization of one sequence.
+pub struct Localizer<'a> {
+    model: &'a Model,
+    db: &'a Database,
+    filter: ParticleFilter,
+    similarity: SimilarityModel,
+    cache: TileCache,
+    buffers: Buffers,
+    steps: usize,
+}
+
+impl<'a> Localizer<'a> {
+    /// Refuses a database built by another model. The prior is in the
+    /// database grid's local frame; recovery re-seeds over the whole area.
+    pub fn new(
+        model: &'a Model,
+        db: &'a Database,
+        config: &LocalizerConfig,
+        prior: Initialization,
+    ) -> Result<Self, LocalizeError> {
+        db.check_model(model)?;
+        let (min, max) = db.grid().bounds();
+        let filter = ParticleFilter::new(config.filter.clone(), prior)?
+            .with_recovery_source(Initialization::Uniform { min, max })?;
+        Ok(Self {
+            model,
+            db,
+            filter,
+            similarity: config.similarity,
+            cache: TileCache::default(),
+            buffers: Buffers::default(),
+            steps: 0,
+        })
+    }
+
+    pub fn particles(&self) -> &Particles {
+        self.filter.particles()
+    }
+
+    /// The frame's scorer: one pass of the ground branch.
+    pub fn scorer(&self, image: &RgbImage) -> FrameScorer {
+        let c = &self.model.config;
+        let frame = self.model.ground_frame(preprocess::batch(
+            &[image],
+            c.ground_size,
+            c.normalization,
+            &self.model.device,
+        ));
+        FrameScorer::new(self.model.pose_basis(&frame))
+    }
+
+    pub fn step(&mut self, frame: &FrameInput) -> StepRecord {
+        let t0 = Instant::now();
+        let scorer = self.scorer(&frame.image);
+        let backbone = t0.elapsed();
+
+        let t1 = Instant::now();
+        if self.steps > 0 {
+            self.filter.predict(frame.odometry, 0.0);
+        }
+        let mut measurement = TileMeasurement {
+            db: self.db,
+            scorer: &scorer,
+            heading: frame.heading,
+            model: self.similarity,
+            cache: &mut self.cache,
+            buffers: &mut self.buffers,
+            shortcut: Duration::ZERO,
+        };
+        let report = self.filter.update(&mut measurement);
+        let shortcut = measurement.shortcut;
+        let estimate = self.filter.estimate();
+        let (error, particle_rmse) = match frame.truth {
+            Some(t) => {
+                let m = self.filter.metrics(t);
+                (Some(m.error), Some(m.particle_rmse))
+            }
+            None => (None, None),
+        };
+        let filter = t1.elapsed().saturating_sub(shortcut);
+        let record = StepRecord {
+            index: self.steps,
+            time: frame.time,
+            estimate,
+            latlon: self.db.grid().frame().to_latlon(estimate.mean),
+            truth: frame.truth,
+            error,
+            particle_rmse,
+            resampled: report.resampled,
+            recovery: report.recovery.map(|r| r.reason),
+            timing: Timing {
+                backbone,
+                shortcut,
+                filter,
+            },
+        };
+        self.steps += 1;
+        record
+    }
+}

@@ -1,0 +1,216 @@
+//! The glue between filter, network and database: each particle is scored
+//! at its own tile and in-tile offset exactly as the full network would
+//! score that pose; particles off the database count as outside; the
+//! track files are well-formed.
+
+use burn::tensor::Device;
+use rewag_data::sources::SatelliteSource;
+use rewag_db::{build, BuildOptions, Database};
+use rewag_filter::{FilterConfig, Initialization, MeasurementModel, Particles, SimilarityModel};
+use rewag_geo::{Enu, SearchArea, TileGrid, TileId};
+use rewag_localize::{output, Buffers, FrameInput, Localizer, LocalizerConfig, TileMeasurement};
+use rewag_net::shortcut::TileCache;
+use rewag_net::{preprocess, Backbone, Layer, Model, NetConfig, Normalization, PoseEncoding};
+use rewag_world::{Camera, City, CityConfig, Condition, Style};
+
+struct CityTiles<'a>(&'a City);
+impl SatelliteSource for CityTiles<'_> {
+    fn describe(&self) -> String {
+        "test city".into()
+    }
+    fn tile(
+        &mut self,
+        grid: &TileGrid,
+        tile: TileId,
+        px: u32,
+    ) -> Result<image::RgbImage, rewag_data::DataError> {
+        Ok(self.0.tile(grid, tile, px, Condition::Sunny))
+    }
+}
+
+fn setup(dir: &std::path::Path) -> (City, Model, Database) {
+    let city = City::new(CityConfig {
+        seed: 8,
+        style: Style::Organic,
+        size: 800.0,
+        origin: None,
+    })
+    .unwrap();
+    let config = NetConfig {
+        backbone: Backbone::Small {
+            layers: vec![Layer::Conv(4), Layer::Pool, Layer::Conv(8), Layer::Pool],
+        },
+        heads: 2,
+        pose: PoseEncoding::Full,
+        sat_size: [32, 32],
+        ground_size: [16, 32],
+        normalization: Normalization::ImageNet,
+    };
+    let model = Model::new(config, &Device::flex(), 3).unwrap();
+    let area = SearchArea::in_frame(*city.frame(), Enu::new(-240.0, -180.0), 480.0, 360.0).unwrap();
+    let grid = TileGrid::new(area, 60.0).unwrap();
+    let db = build(
+        &dir.join("db.safetensors"),
+        &model,
+        &mut CityTiles(&city),
+        grid,
+        BuildOptions {
+            tile_px: 32,
+            batch: 20,
+        },
+        |_| {},
+    )
+    .unwrap();
+    (city, model, db)
+}
+
+#[test]
+fn particles_are_scored_at_their_tile_and_offset() {
+    let dir = tempfile::tempdir().unwrap();
+    let (city, model, db) = setup(dir.path());
+    let img = city.view(
+        &Camera::street(Enu::new(10.0, 5.0), 1.0, 90.0, 32, 16),
+        Condition::Sunny,
+    );
+    let c = &model.config;
+    let frame = model.ground_frame(preprocess::batch(
+        &[&img],
+        c.ground_size,
+        c.normalization,
+        &model.device,
+    ));
+    let scorer = rewag_net::shortcut::FrameScorer::new(model.pose_basis(&frame));
+    let heading = 1.0f64;
+    let positions = [
+        Enu::new(-239.0, 179.0),
+        Enu::new(0.0, 0.0),
+        Enu::new(17.3, -44.1),
+        Enu::new(200.0, -170.0),
+        Enu::new(1000.0, 0.0),
+        Enu::new(0.0, -181.0),
+    ];
+    let particles = Particles::from_positions(&positions, None);
+    let (mut cache, mut buffers) = (TileCache::default(), Buffers::default());
+    let mut m = TileMeasurement {
+        db: &db,
+        scorer: &scorer,
+        heading,
+        model: SimilarityModel::Gaussian { sigma: 0.1 },
+        cache: &mut cache,
+        buffers: &mut buffers,
+        shortcut: std::time::Duration::ZERO,
+    };
+    let mut out = vec![0.0; positions.len()];
+    m.log_likelihoods(&particles, &mut out);
+    let grid = db.grid();
+    for (i, p) in positions.iter().enumerate() {
+        let got = buffers.similarities[i];
+        match grid.locate(*p) {
+            None => {
+                assert!(got.is_nan(), "particle {i} off the database is NaN");
+                assert!(out[i].is_finite() && out[i] < 0.0, "…and scored as outside");
+            }
+            Some(loc) => {
+                let u = c
+                    .pose
+                    .encode(heading as f32, loc.offset.dx as f32, loc.offset.dy as f32);
+                let g = model.ground_at_poses(&frame, model.pose_tensor(&[u]));
+                let g = g.into_data();
+                let g = g.as_slice::<f32>().unwrap();
+                let s = db.descriptor(grid.index(loc.tile).unwrap()).unwrap();
+                let want: f32 = g.iter().zip(s).map(|(a, b)| a * b).sum();
+                assert!(
+                    (got - want).abs() < 1e-4,
+                    "particle {i}: shortcut {got}, network {want}"
+                );
+            }
+        }
+    }
+    assert!(buffers.similarities[4].is_nan() && buffers.similarities[5].is_nan());
+}
+
+#[test]
+fn a_run_writes_a_consistent_track() {
+    let dir = tempfile::tempdir().unwrap();
+    let (city, model, db) = setup(dir.path());
+    let config = LocalizerConfig {
+        filter: FilterConfig {
+            particles: 2000,
+            seed: 4,
+            ..FilterConfig::default()
+        },
+        ..LocalizerConfig::default()
+    };
+    let prior = Initialization::Gaussian {
+        centre: Enu::new(0.0, 0.0),
+        sigma: 100.0,
+    };
+    let mut loc = Localizer::new(&model, &db, &config, prior).unwrap();
+    let mut steps = Vec::new();
+    for k in 0..5 {
+        let p = Enu::new(-60.0 + 10.0 * k as f64, 0.0);
+        let image = city.view(
+            &Camera::street(p, std::f64::consts::FRAC_PI_2, 90.0, 32, 16),
+            Condition::Sunny,
+        );
+        steps.push(loc.step(&FrameInput {
+            image,
+            time: k as f64,
+            odometry: Enu::new(if k == 0 { 0.0 } else { 10.0 }, 0.0),
+            heading: std::f64::consts::FRAC_PI_2,
+            truth: Some(p),
+        }));
+    }
+    assert_eq!(
+        steps.iter().map(|s| s.index).collect::<Vec<_>>(),
+        [0, 1, 2, 3, 4]
+    );
+    for s in &steps {
+        let t = s.truth.unwrap();
+        assert!((s.error.unwrap() - s.estimate.mean.distance(t)).abs() < 1e-9);
+        assert!(
+            s.particle_rmse.unwrap() >= s.error.unwrap() - 1e-9,
+            "RMSE ≥ error of the mean"
+        );
+    }
+
+    let csv = output::csv(&steps);
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 6);
+    let cols = lines[0].split(',').count();
+    assert!(lines.iter().all(|l| l.split(',').count() == cols));
+
+    let gj: serde_json::Value =
+        serde_json::from_str(&output::geojson(&steps, db.grid().frame())).unwrap();
+    let features = gj["features"].as_array().unwrap();
+    assert_eq!(features.len(), 2);
+    let est = features[0]["geometry"]["coordinates"].as_array().unwrap();
+    assert_eq!(est.len(), 5);
+    let first = db.grid().frame().to_latlon(steps[0].estimate.mean);
+    assert!(
+        (est[0][0].as_f64().unwrap() - first.lon).abs() < 1e-7,
+        "GeoJSON is lon, lat"
+    );
+    assert!((est[0][1].as_f64().unwrap() - first.lat).abs() < 1e-7);
+
+    let gpx = output::gpx(&steps);
+    assert_eq!(gpx.matches("<trkpt ").count(), 5);
+    assert!(gpx.starts_with("<?xml") && gpx.trim_end().ends_with("</gpx>"));
+
+    let s = output::summary(&steps, 60.0).unwrap();
+    assert_eq!(s.steps, 5);
+    assert!((s.final_error - steps[4].error.unwrap()).abs() < 1e-12);
+
+    // A database from another model is refused.
+    let other = Model::new(model.config.clone(), &Device::flex(), 99).unwrap();
+    assert!(Localizer::new(
+        &other,
+        &db,
+        &config,
+        Initialization::Gaussian {
+            centre: Enu::new(0.0, 0.0),
+            sigma: 10.0
+        }
+    )
+    .is_err());
+}
