@@ -50,6 +50,9 @@ pub struct DemoArgs {
     /// Number of particles.
     #[arg(long, default_value_t = 30_000)]
     particles: usize,
+    /// σ of the Gaussian similarity model.
+    #[arg(long, default_value_t = 0.1)]
+    similarity_sigma: f64,
 }
 
 pub fn run(a: DemoArgs) -> Result<()> {
@@ -114,7 +117,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let map = city_map(&city, &grid, 1024);
     let config = crate::localize::FilterArgs {
         particles: a.particles,
-        similarity_sigma: 0.1,
+        similarity_sigma: a.similarity_sigma,
         multinomial_every_step: false,
         seed: a.seed,
     }

@@ -31,6 +31,9 @@ pub enum Experiment {
     Resampling,
     /// Boston-like with and without Fancy PCA in training.
     FancyPca,
+    /// Retrieval on a held-out organic city (seed 303, 2 km, every tile):
+    /// recall@1, @5, @1% and hit rate for each model given, sunny and overcast.
+    Retrieval,
 }
 
 #[derive(Args, Debug)]
@@ -58,6 +61,12 @@ pub struct EvalArgs {
     /// Number of particles.
     #[arg(long, default_value_t = 30_000)]
     particles: usize,
+    /// σ of the Gaussian similarity model.
+    #[arg(long, default_value_t = 0.1)]
+    similarity_sigma: f64,
+    /// Ground views for `retrieval`.
+    #[arg(long, default_value_t = 2000)]
+    queries: usize,
 }
 
 /// One experimental setting.
@@ -135,6 +144,7 @@ struct Evaluator {
     out: PathBuf,
     runs: u64,
     particles: usize,
+    similarity_sigma: f64,
 }
 
 impl Evaluator {
@@ -190,7 +200,7 @@ impl Evaluator {
             };
             let config = FilterArgs {
                 particles: self.particles,
-                similarity_sigma: 0.1,
+                similarity_sigma: self.similarity_sigma,
                 multinomial_every_step: multinomial,
                 seed: run + 1,
             }
@@ -237,9 +247,13 @@ pub fn run(a: EvalArgs) -> Result<()> {
         out: a.out.clone(),
         runs: a.runs.max(1),
         particles: a.particles,
+        similarity_sigma: a.similarity_sigma,
     };
     let main = load_model(&model_or_default(&a.model, "synthetic-small.safetensors"))?;
     println!("{}", output::table_header());
+    if a.experiment == Experiment::Retrieval {
+        return retrieval(&a, &main);
+    }
     match a.experiment {
         Experiment::C1 => {
             ev.run("C-1-like", &Scenario::c1(), &main, false)?;
@@ -283,6 +297,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
             )?;
             ev.run("C-1, multinomial every step", &Scenario::c1(), &main, true)?;
         }
+        Experiment::Retrieval => unreachable!("handled above"),
         Experiment::FancyPca => {
             ev.run("Boston-like, Fancy PCA", &Scenario::boston(), &main, false)?;
             let Some(p) = a.no_pca_model.clone() else {
@@ -294,6 +309,75 @@ pub fn run(a: EvalArgs) -> Result<()> {
                 &load_model(&p)?,
                 false,
             )?;
+        }
+    }
+    Ok(())
+}
+
+/// Recall of each model on every tile of a held-out organic city. Each
+/// candidate tile is scored at the query's true heading and the best of a
+/// 3×3 grid of in-tile offsets (see `rewag_train::eval`).
+fn retrieval(a: &EvalArgs, main: &Model) -> Result<()> {
+    use rand::SeedableRng;
+    let city = City::new(CityConfig {
+        seed: 303,
+        style: Style::Organic,
+        size: 2000.0,
+        origin: None,
+    })?;
+    let grid = TileGrid::new(*city.area(), TileGrid::DEFAULT_TILE_SIDE)?;
+    let mut models = vec![("pose-aware".to_string(), main.clone())];
+    for (name, path) in [
+        (
+            "no pose",
+            Some(model_or_default(
+                &a.nopose_model,
+                "synthetic-small-nopose.safetensors",
+            )),
+        ),
+        ("heading only", a.heading_model.clone()),
+        ("no Fancy PCA", a.no_pca_model.clone()),
+    ] {
+        if let Some(p) = path.filter(|p| p.exists()) {
+            models.push((name.to_string(), load_model(&p)?));
+        }
+    }
+    println!(
+        "organic city seed 303, 2 km: {} tiles of 60 m (1% = {} tiles), {} views at 90° FOV",
+        grid.len(),
+        (grid.len() as f64 * 0.01).ceil(),
+        a.queries
+    );
+    println!("| model | condition | recall@1 | recall@5 | recall@1% | hit rate |");
+    println!("|---|---|---|---|---|---|");
+    for (name, model) in &models {
+        let tiles = rewag_train::eval::tile_descriptors(
+            model,
+            &city,
+            &grid,
+            model.config.sat_size[1] as u32,
+            64,
+        );
+        for condition in [Condition::Sunny, Condition::Overcast] {
+            let [h, w] = model.config.ground_size;
+            let r = rewag_train::eval::recall(
+                model,
+                &city,
+                &grid,
+                &tiles,
+                a.queries,
+                90.0,
+                [w as u32, h as u32],
+                condition,
+                &mut rand_pcg::Pcg64Mcg::seed_from_u64(2024),
+            );
+            println!(
+                "| {name} | {condition} | {:.1}% | {:.1}% | {:.1}% | {:.1}% |",
+                100.0 * r.r1,
+                100.0 * r.r5,
+                100.0 * r.r1pct,
+                100.0 * r.hit
+            );
         }
     }
     Ok(())

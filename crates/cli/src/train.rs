@@ -99,7 +99,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
         }
         Event::Saved { path } => println!("saved {}", path.display()),
     })?;
-    log.finish()?;
+    log.finish(&cfg.out)?;
     if result.is_none() {
         eprintln!("(no validation was run: validation_queries = 0)");
     }
@@ -176,8 +176,50 @@ impl TrainLog {
         }
     }
 
-    fn finish(mut self) -> Result<()> {
+    /// The training curve: smoothed loss × 100 (red) and validation
+    /// recall@1 (green), recall@5 (blue) and hit rate (orange), in %.
+    fn curve(&self) -> image::RgbImage {
+        let col = |rows: &[String], k: usize| -> Vec<(f64, f64)> {
+            rows.iter()
+                .filter_map(|r| {
+                    let f: Vec<&str> = r.split(',').collect();
+                    Some((f.first()?.parse().ok()?, f.get(k)?.parse().ok()?))
+                })
+                .collect()
+        };
+        let mut avg = None;
+        let loss: Vec<(f64, f64)> = col(&self.files[0].2, 2)
+            .into_iter()
+            .map(|(x, y)| {
+                let a = avg.map_or(y, |a: f64| 0.98 * a + 0.02 * y);
+                avg = Some(a);
+                (x, 100.0 * a)
+            })
+            .collect();
+        let pct = |k| -> Vec<(f64, f64)> {
+            col(&self.files[1].2, k)
+                .into_iter()
+                .map(|(x, y)| (x, 100.0 * y))
+                .collect()
+        };
+        use image::Rgb;
+        rewag_localize::figures::line_plot(
+            &[
+                (loss, Rgb([235, 40, 40])),
+                (pct(1), Rgb([40, 180, 60])),
+                (pct(2), Rgb([30, 90, 230])),
+                (pct(4), Rgb([240, 150, 0])),
+            ],
+            None,
+            50.0,
+        )
+    }
+
+    fn finish(mut self, out: &std::path::Path) -> Result<()> {
         self.flush();
+        let png = out.with_extension("curve.png");
+        rewag_world::export::save_png(&png, &self.curve())
+            .with_context(|| format!("writing {}", png.display()))?;
         match self.error {
             Some(e) => Err(e),
             None => Ok(()),

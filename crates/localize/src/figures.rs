@@ -205,60 +205,69 @@ fn nice_step(range: f64) -> f64 {
 }
 
 /// Error (red) and particle RMSE (cyan) in metres against step, with the
-/// tile side as a dashed line; axes labelled with step and metre ticks.
+/// tile side as a grey line; axes labelled with step and metre ticks.
 pub fn error_plot(error: &[f64], rmse: &[f64], tile_side: f64) -> RgbImage {
+    let pts = |v: &[f64]| -> Vec<(f64, f64)> {
+        v.iter().enumerate().map(|(i, &y)| (i as f64, y)).collect()
+    };
+    line_plot(
+        &[(pts(rmse), PARTICLE), (pts(error), ESTIMATE)],
+        Some(tile_side),
+        tile_side * 1.5,
+    )
+}
+
+/// Lines of (x, y) points on one pair of axes starting at 0, ticks
+/// labelled; `reference` draws a grey horizontal line, and the y axis
+/// reaches at least `y_min_top`.
+pub fn line_plot(
+    series: &[(Vec<(f64, f64)>, Rgb<u8>)],
+    reference: Option<f64>,
+    y_min_top: f64,
+) -> RgbImage {
     let (w, h) = (800u32, 400u32);
     let (left, right, top, bottom) = (60i64, 20i64, 20i64, 40i64);
     let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
-    let n = error.len().max(rmse.len()).max(2);
-    let ymax = error
-        .iter()
-        .chain(rmse)
-        .copied()
-        .filter(|v| v.is_finite())
-        .fold(tile_side * 1.5, f64::max);
+    let finite = |p: &&(f64, f64)| p.0.is_finite() && p.1.is_finite();
+    let all = || series.iter().flat_map(|(s, _)| s.iter()).filter(finite);
+    let xmax = all().map(|p| p.0).fold(1.0, f64::max);
+    let ymax = all().map(|p| p.1).fold(y_min_top, f64::max);
     let pw = f64::from(w) - (left + right) as f64;
     let ph = f64::from(h) - (top + bottom) as f64;
-    let px = |i: f64| left as f64 + i / (n - 1) as f64 * pw;
-    let py = |v: f64| top as f64 + (1.0 - v / ymax) * ph;
+    let px = |x: f64| left as f64 + x / xmax * pw;
+    let py = |y: f64| top as f64 + (1.0 - y / ymax) * ph;
     let grey = Rgb([215, 215, 215]);
     let black = Rgb([0, 0, 0]);
     let ys = nice_step(ymax);
     let mut v = 0.0;
     while v <= ymax {
-        line(
-            &mut img,
-            (px(0.0), py(v)),
-            (px((n - 1) as f64), py(v)),
-            0.4,
-            grey,
-        );
+        line(&mut img, (px(0.0), py(v)), (px(xmax), py(v)), 0.4, grey);
         number(&mut img, v as u64, left - 6, py(v) as i64 - 5, black);
         v += ys;
     }
-    let xs = nice_step((n - 1) as f64).max(1.0);
-    let mut i = 0.0;
-    while i <= (n - 1) as f64 {
+    let xs = nice_step(xmax).max(1.0);
+    let mut x = 0.0;
+    while x <= xmax {
         line(
             &mut img,
-            (px(i), py(0.0)),
-            (px(i), py(0.0) + 5.0),
+            (px(x), py(0.0)),
+            (px(x), py(0.0) + 5.0),
             0.4,
             black,
         );
         number(
             &mut img,
-            i as u64,
-            px(i) as i64 + 8,
+            x as u64,
+            px(x) as i64 + 8,
             py(0.0) as i64 + 10,
             black,
         );
-        i += xs;
+        x += xs;
     }
     line(
         &mut img,
         (px(0.0), py(0.0)),
-        (px((n - 1) as f64), py(0.0)),
+        (px(xmax), py(0.0)),
         0.6,
         black,
     );
@@ -269,27 +278,24 @@ pub fn error_plot(error: &[f64], rmse: &[f64], tile_side: f64) -> RgbImage {
         0.6,
         black,
     );
-    let mut k = 0.0;
-    while k < (n - 1) as f64 {
-        let e = (k + 0.5).min((n - 1) as f64);
+    if let Some(r) = reference {
         line(
             &mut img,
-            (px(k), py(tile_side)),
-            (px(e), py(tile_side)),
+            (px(0.0), py(r)),
+            (px(xmax), py(r)),
             0.6,
-            Rgb([120, 120, 120]),
+            Rgb([140, 140, 140]),
         );
-        k += 1.0;
     }
-    for (series, colour) in [(rmse, PARTICLE), (error, ESTIMATE)] {
-        for (i, w) in series.windows(2).enumerate() {
-            if w[0].is_finite() && w[1].is_finite() {
+    for (points, colour) in series {
+        for w in points.windows(2) {
+            if finite(&&w[0]) && finite(&&w[1]) {
                 line(
                     &mut img,
-                    (px(i as f64), py(w[0])),
-                    (px(i as f64 + 1.0), py(w[1])),
+                    (px(w[0].0), py(w[0].1)),
+                    (px(w[1].0), py(w[1].1)),
                     1.0,
-                    colour,
+                    *colour,
                 );
             }
         }

@@ -1,0 +1,145 @@
+//! The main job as a user runs it: `rewag demo` with the shipped weights
+//! converges on a city the model never saw, and `rewag build-db` killed
+//! mid-build resumes into the same database.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+fn rewag() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_rewag"))
+}
+
+fn shipped_model() -> PathBuf {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/synthetic-small.safetensors");
+    assert!(p.exists(), "the shipped model is missing: {}", p.display());
+    p
+}
+
+#[test]
+fn demo_converges_within_30_m() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = rewag()
+        .args(["demo", "--out", dir.path().to_str().unwrap()])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let row = text
+        .lines()
+        .find(|l| l.starts_with("| demo"))
+        .unwrap_or_else(|| panic!("no table row in:\n{text}"));
+    let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+    let final_error: f64 = cells[2].parse().unwrap();
+    let convergence = cells[4];
+    assert!(
+        final_error <= 30.0,
+        "final error {final_error} m > 30 m:\n{text}"
+    );
+    assert!(
+        convergence.parse::<usize>().is_ok(),
+        "did not converge:\n{text}"
+    );
+    for f in [
+        "track.csv",
+        "track.geojson",
+        "track.gpx",
+        "track.png",
+        "error.png",
+        "summary.json",
+    ] {
+        assert!(dir.path().join(f).exists(), "{f} was not written");
+    }
+    let clouds = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter(|e| {
+            let n = e.as_ref().unwrap().file_name();
+            n.to_string_lossy().starts_with("particles-")
+        })
+        .count();
+    assert!(clouds >= 3, "{clouds} particle-cloud figures");
+    // The figures are real PNGs.
+    let img = image::open(dir.path().join("track.png")).unwrap();
+    assert_eq!(img.width(), 1024);
+}
+
+fn build_db(out: &Path) -> Command {
+    let mut c = rewag();
+    c.args([
+        "build-db",
+        "--model",
+        shipped_model().to_str().unwrap(),
+        "--city",
+        "5",
+        "--size-km",
+        "1.5",
+        "--batch",
+        "8",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    c
+}
+
+#[test]
+fn killed_build_db_resumes_to_the_same_database() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole.safetensors");
+    let r = build_db(&whole).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+
+    let cut = dir.path().join("cut.safetensors");
+    let mut child = build_db(&cut).stderr(Stdio::piped()).spawn().unwrap();
+    let lines = BufReader::new(child.stderr.take().unwrap()).lines();
+    let mut progress = 0;
+    for line in lines {
+        let line = line.unwrap();
+        if line.contains("tiles (") {
+            progress += 1;
+            // The third progress line is about 10% in.
+            if progress == 3 {
+                child.kill().unwrap();
+                break;
+            }
+        }
+    }
+    let status = child.wait().unwrap();
+    assert!(!status.success(), "the build finished before it was killed");
+    assert!(!cut.exists());
+    assert!(dir.path().join("cut.safetensors.partial").exists());
+
+    let r = build_db(&cut).output().unwrap();
+    let log = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{log}");
+    assert!(log.contains("resuming an interrupted build"), "{log}");
+    assert!(std::fs::read(&whole).unwrap() == std::fs::read(&cut).unwrap());
+
+    // A database of one model is refused by another's localize run.
+    let other = shipped_model().with_file_name("synthetic-small-nopose.safetensors");
+    let r = rewag()
+        .args([
+            "localize",
+            "--model",
+            other.to_str().unwrap(),
+            "--db",
+            cut.to_str().unwrap(),
+            "--city",
+            "5",
+            "--size-km",
+            "1.5",
+            "--uniform",
+            "--frames",
+            "2",
+            "--out",
+            dir.path().join("run").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("not by this model"), "{err}");
+}

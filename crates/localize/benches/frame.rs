@@ -1,0 +1,139 @@
+//! Per-frame latency of localization at the paper's 30,000 particles,
+//! split as `DESIGN.md` §8 budgets it: the ground backbone (once per
+//! frame), the shortcut (tile lookup and a dot product per particle) and
+//! the filter (motion, weights, resampling, estimate), plus the whole
+//! `Localizer::step`. The shipped model (`models/synthetic-small.safetensors`)
+//! over a 1.8 km synthetic city (900 tiles).
+//!
+//! `reference/copy-particles` copies the particle state once: the memory
+//! floor the README's ratios are taken against.
+
+use burn::tensor::Device;
+use criterion::{criterion_group, criterion_main, Criterion};
+use rewag_data::sources::SatelliteSource;
+use rewag_db::{build, BuildOptions};
+use rewag_filter::{
+    FilterConfig, Initialization, MeasurementModel, ParticleFilter, SimilarityLikelihood,
+    SimilarityModel,
+};
+use rewag_geo::{Enu, TileGrid, TileId};
+use rewag_localize::{Buffers, FrameInput, Localizer, LocalizerConfig, TileMeasurement};
+use rewag_net::shortcut::TileCache;
+use rewag_net::Model;
+use rewag_world::{Camera, City, CityConfig, Condition, Style};
+use std::hint::black_box;
+use std::path::Path;
+
+struct CityTiles<'a>(&'a City);
+impl SatelliteSource for CityTiles<'_> {
+    fn describe(&self) -> String {
+        "bench city".into()
+    }
+    fn tile(
+        &mut self,
+        grid: &TileGrid,
+        tile: TileId,
+        px: u32,
+    ) -> Result<image::RgbImage, rewag_data::DataError> {
+        Ok(self.0.tile(grid, tile, px, Condition::Sunny))
+    }
+}
+
+const PARTICLES: usize = 30_000;
+
+fn bench_frame(c: &mut Criterion) {
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/synthetic-small.safetensors");
+    let model = Model::load(&path, None, &Device::flex())
+        .unwrap_or_else(|e| panic!("the bench needs the shipped model: {e}"));
+    let city = City::new(CityConfig {
+        seed: 7,
+        style: Style::Grid,
+        size: 1800.0,
+        origin: None,
+    })
+    .unwrap();
+    let grid = TileGrid::new(*city.area(), 60.0).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let db = build(
+        &dir.path().join("db.safetensors"),
+        &model,
+        &mut CityTiles(&city),
+        grid,
+        BuildOptions {
+            tile_px: model.config.sat_size[1] as u32,
+            batch: 64,
+        },
+        |_| {},
+    )
+    .unwrap();
+    let [h, w] = model.config.ground_size;
+    let image = city.view(
+        &Camera::street(Enu::new(0.0, 0.0), 0.3, 90.0, w as u32, h as u32),
+        Condition::Sunny,
+    );
+    let config = LocalizerConfig {
+        filter: FilterConfig {
+            particles: PARTICLES,
+            seed: 1,
+            ..FilterConfig::default()
+        },
+        ..LocalizerConfig::default()
+    };
+    let prior = Initialization::Gaussian {
+        centre: Enu::new(0.0, 0.0),
+        sigma: 400.0,
+    };
+    let mut loc = Localizer::new(&model, &db, &config, prior.clone()).unwrap();
+    let scorer = loc.scorer(&image);
+
+    let mut group = c.benchmark_group("frame");
+    group.sample_size(30);
+    group.bench_function("backbone", |b| b.iter(|| black_box(loc.scorer(&image))));
+    let pf = ParticleFilter::new(config.filter.clone(), prior.clone()).unwrap();
+    let particles = pf.particles().clone();
+    let (mut cache, mut buffers) = (TileCache::default(), Buffers::default());
+    let mut out = vec![0.0; PARTICLES];
+    group.bench_function("shortcut", |b| {
+        b.iter(|| {
+            let mut m = TileMeasurement {
+                db: &db,
+                scorer: &scorer,
+                heading: 0.3,
+                model: SimilarityModel::Gaussian { sigma: 0.1 },
+                cache: &mut cache,
+                buffers: &mut buffers,
+                shortcut: std::time::Duration::ZERO,
+            };
+            m.log_likelihoods(&particles, &mut out);
+            black_box(&out);
+        })
+    });
+    let sims = buffers.similarities.clone();
+    let mut pf = ParticleFilter::new(config.filter.clone(), prior).unwrap();
+    group.bench_function("filter", |b| {
+        b.iter(|| {
+            pf.predict(Enu::new(20.0, 5.0), 0.0);
+            let r = pf.update(&mut SimilarityLikelihood::new(
+                SimilarityModel::Gaussian { sigma: 0.1 },
+                &sims,
+            ));
+            black_box((r, pf.estimate()))
+        })
+    });
+    let frame = FrameInput {
+        image: image.clone(),
+        time: 0.0,
+        odometry: Enu::new(20.0, 5.0),
+        heading: 0.3,
+        truth: None,
+    };
+    group.bench_function("whole-step", |b| b.iter(|| black_box(loc.step(&frame))));
+    group.bench_function("reference/copy-particles", |b| {
+        b.iter(|| black_box(particles.clone()))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_frame);
+criterion_main!(benches);

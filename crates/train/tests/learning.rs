@@ -1,0 +1,87 @@
+//! The trainer learns something that transfers: a few hundred steps on
+//! small synthetic cities lift retrieval on a held-out organic city well
+//! above chance and above the untrained model.
+//!
+//! Thresholds (100 tiles of 60 m, 200 queries): chance is 1% for recall@1
+//! and 5% for recall@5. After 400 steps the trained model must reach
+//! recall@5 ≥ 15% (3× chance) and beat the untrained model's recall@5 by
+//! at least 8 points.
+
+use burn::tensor::Device;
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
+use rewag_net::{Model, NetConfig};
+use rewag_train::eval::{recall, tile_descriptors, Recall};
+use rewag_train::pairs::PairConfig;
+use rewag_train::trainer::{train, validation_grid, TrainConfig};
+use rewag_world::{City, CityConfig, Condition, Style};
+
+fn measure(model: &Model, cfg: &TrainConfig) -> Recall {
+    let city = City::new(cfg.validation_city).unwrap();
+    let grid = validation_grid(&city, cfg.validation_area, cfg.pairs.tile_side);
+    let tiles = tile_descriptors(model, &city, &grid, cfg.pairs.tile_px, 50);
+    recall(
+        model,
+        &city,
+        &grid,
+        &tiles,
+        200,
+        cfg.pairs.fov_deg,
+        cfg.pairs.ground_size,
+        Condition::Sunny,
+        &mut Pcg64Mcg::seed_from_u64(77),
+    )
+}
+
+#[test]
+fn a_few_hundred_steps_lift_held_out_recall_above_chance() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut net = NetConfig::small();
+    net.sat_size = [64, 64];
+    net.ground_size = [32, 64];
+    let cfg = TrainConfig {
+        seed: 5,
+        net,
+        city: CityConfig {
+            seed: 61,
+            style: Style::Grid,
+            size: 1500.0,
+            origin: None,
+        },
+        cities: 4,
+        validation_city: CityConfig {
+            seed: 62,
+            style: Style::Organic,
+            size: 1000.0,
+            origin: None,
+        },
+        validation_area: 600.0,
+        validation_queries: 0,
+        pairs: PairConfig {
+            tile_px: 64,
+            ground_size: [64, 32],
+            ..PairConfig::default()
+        },
+        batch: 16,
+        learning_rate: 1e-3,
+        epoch_steps: 200,
+        triplet_epochs: 2,
+        trinomial_epochs: 0,
+        out: dir.path().join("m.safetensors"),
+        ..TrainConfig::default()
+    };
+    let untrained = Model::new(cfg.net.clone(), &Device::flex(), cfg.seed).unwrap();
+    let before = measure(&untrained, &cfg);
+    train(&cfg, false, |_| {}).unwrap();
+    let trained = Model::load(&cfg.out, Some(&cfg.net), &Device::flex()).unwrap();
+    let after = measure(&trained, &cfg);
+    eprintln!("before {before:?}\nafter  {after:?}");
+    assert_eq!(after.tiles, 100);
+    assert!(after.r5 >= 0.15, "recall@5 {:.1}% < 15%", 100.0 * after.r5);
+    assert!(
+        after.r5 >= before.r5 + 0.08,
+        "recall@5 rose only from {:.1}% to {:.1}%",
+        100.0 * before.r5,
+        100.0 * after.r5
+    );
+}
