@@ -5,7 +5,7 @@
 use crate::checkpoint::{self, CheckpointError};
 use crate::eval::{recall, tile_descriptors, Recall};
 use crate::loss::Trinomial;
-use crate::pairs::{example, road_position, Example, PairConfig};
+use crate::pairs::{example, road_position, Example, PairConfig, VigorExamples};
 use crate::step::{loss, Loss};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::Device;
@@ -55,6 +55,24 @@ pub struct TrainConfig {
     pub out: PathBuf,
     /// Checkpoint folder (default: `out` with the extension `.ckpt`).
     pub checkpoint: Option<PathBuf>,
+    /// Train on a VIGOR dataset instead of the synthetic cities (validation
+    /// stays on the synthetic validation city; no pool mining).
+    pub vigor: Option<VigorConfig>,
+}
+
+/// Where a VIGOR dataset is and which of its training splits to use.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VigorConfig {
+    pub root: PathBuf,
+    /// SliceMatch's corrected labels.
+    #[serde(default)]
+    pub corrected: bool,
+    /// Same-area over `cities`, or cross-area (NewYork and Seattle).
+    #[serde(default)]
+    pub cross_area: bool,
+    #[serde(default)]
+    pub cities: Vec<String>,
 }
 
 impl Default for TrainConfig {
@@ -89,6 +107,7 @@ impl Default for TrainConfig {
             mining_pool: 0,
             out: PathBuf::from("models/model.safetensors"),
             checkpoint: None,
+            vigor: None,
         }
     }
 }
@@ -155,6 +174,35 @@ pub enum TrainError {
     Model(#[from] rewag_net::ModelError),
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
+    #[error(transparent)]
+    Data(#[from] rewag_data::DataError),
+}
+
+/// Where training examples come from.
+pub enum ExampleSource {
+    Cities(Vec<City>),
+    Vigor(VigorExamples),
+}
+
+impl ExampleSource {
+    pub fn open(cfg: &TrainConfig) -> Result<Self, TrainError> {
+        Ok(match &cfg.vigor {
+            None => Self::Cities(training_cities(cfg)?),
+            Some(v) => {
+                let cities: Vec<&str> = v.cities.iter().map(String::as_str).collect();
+                let protocol = if v.cross_area {
+                    rewag_data::vigor::Protocol::CrossArea
+                } else {
+                    rewag_data::vigor::Protocol::SameArea
+                };
+                Self::Vigor(VigorExamples::open(
+                    rewag_data::vigor::Vigor::new(&v.root, v.corrected),
+                    protocol,
+                    &cities,
+                )?)
+            }
+        })
+    }
 }
 
 /// A square validation grid of `side` metres centred in the city.
@@ -230,20 +278,33 @@ fn seeded(seed: u64, a: u64, b: u64) -> Pcg64Mcg {
     )
 }
 
-/// The examples of step `step`: each has its own generator, so a batch is
-/// the same for any number of threads and after any resume.
-pub fn batch_at(cfg: &TrainConfig, cities: &[City], step: usize) -> Vec<(usize, Example)> {
+/// The examples of step `step` (with the index of their city): each has
+/// its own generator, so a batch is the same for any number of threads and
+/// after any resume.
+pub fn batch_at(
+    cfg: &TrainConfig,
+    source: &ExampleSource,
+    step: usize,
+) -> Result<Vec<(usize, Example)>, TrainError> {
     (0..cfg.batch)
         .into_par_iter()
         .map(|i| {
             let k = step * cfg.batch + i;
             let mut rng = seeded(cfg.seed, 1, k as u64);
-            let c = k % cities.len();
-            let mut e = example(&cities[c], &cfg.pairs, &mut rng);
+            let (c, mut e) = match source {
+                ExampleSource::Cities(cities) => {
+                    // One city per batch: the in-batch negatives are other
+                    // places of the same city, so the network must tell
+                    // places apart, not cities (whose styles differ).
+                    let c = step % cities.len();
+                    (c, example(&cities[c], &cfg.pairs, &mut rng))
+                }
+                ExampleSource::Vigor(v) => (usize::MAX, v.example(&cfg.pairs, &mut rng)?),
+            };
             if cfg.fancy_pca > 0.0 {
                 e.ground = crate::fancy_pca::augment(&e.ground, cfg.fancy_pca, &mut rng);
             }
-            (c, e)
+            Ok((c, e))
         })
         .collect()
 }
@@ -285,7 +346,7 @@ pub fn train(
             "epoch_steps must be ≥ 1 and batch ≥ 2 (in-batch negatives)".into(),
         ));
     }
-    let cities = training_cities(cfg)?;
+    let source = ExampleSource::open(cfg)?;
     let val = City::new(cfg.validation_city).map_err(|e| TrainError::Config(e.to_string()))?;
     let device = Device::flex().autodiff();
     let ckpt = cfg.checkpoint_dir();
@@ -314,11 +375,13 @@ pub fn train(
     let start = std::time::Instant::now();
     for step in first..total {
         let epoch = step / cfg.epoch_steps;
-        if cfg.mining_pool > 0 && (step % cfg.epoch_steps == 0 || pool.is_none()) {
-            let plain = inference_copy(&model);
-            pool = Some(Pool::draw(&plain, &cities, cfg, epoch));
+        if let (ExampleSource::Cities(cities), true) = (&source, cfg.mining_pool > 0) {
+            if step % cfg.epoch_steps == 0 || pool.is_none() {
+                let plain = inference_copy(&model);
+                pool = Some(Pool::draw(&plain, cities, cfg, epoch));
+            }
         }
-        let mut batch = batch_at(cfg, &cities, step);
+        let mut batch = batch_at(cfg, &source, step)?;
         let digest = batch_digest(&batch);
         if let Some(pool) = &pool {
             let plain = inference_copy(&model);
@@ -434,9 +497,9 @@ impl Pool {
         Self { tiles, descriptors }
     }
 
-    /// Replaces each example's hard negative by the pool tile it scores
-    /// highest (at a random in-tile offset, as a particle there would see
-    /// it), among tiles at least a tile side from its pose.
+    /// Replaces each example's hard negative by the pool tile of its own
+    /// city it scores highest (at a random in-tile offset, as a particle
+    /// there would see it), among tiles at least a tile side from its pose.
     fn mine(
         &self,
         model: &Model,
@@ -471,8 +534,8 @@ impl Pool {
                 .iter()
                 .enumerate()
                 .filter(|(_, (pc, centre, _))| {
-                    *pc != *city
-                        || (centre.x - e.position.x)
+                    *pc == *city
+                        && (centre.x - e.position.x)
                             .abs()
                             .max((centre.y - e.position.y).abs())
                             >= t
