@@ -217,14 +217,13 @@ pub fn error_plot(error: &[f64], rmse: &[f64], tile_side: f64) -> RgbImage {
     )
 }
 
+/// One line of a plot: its (x, y) points and colour.
+pub type Series = (Vec<(f64, f64)>, Rgb<u8>);
+
 /// Lines of (x, y) points on one pair of axes starting at 0, ticks
 /// labelled; `reference` draws a grey horizontal line, and the y axis
 /// reaches at least `y_min_top`.
-pub fn line_plot(
-    series: &[(Vec<(f64, f64)>, Rgb<u8>)],
-    reference: Option<f64>,
-    y_min_top: f64,
-) -> RgbImage {
+pub fn line_plot(series: &[Series], reference: Option<f64>, y_min_top: f64) -> RgbImage {
     let (w, h) = (800u32, 400u32);
     let (left, right, top, bottom) = (60i64, 20i64, 20i64, 40i64);
     let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
