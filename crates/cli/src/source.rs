@@ -4,32 +4,11 @@
 use crate::grid::AreaArgs;
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use image::RgbImage;
+pub use rewag_data::sources::CitySource;
 use rewag_data::sources::{GeoTiffSource, SatelliteSource, VigorTiles, XyzTiles};
-use rewag_data::DataError;
-use rewag_geo::{TileGrid, TileId};
-use rewag_world::{City, CityConfig, Condition, Style};
+use rewag_geo::TileGrid;
+use rewag_world::{City, CityConfig, Style};
 use std::path::PathBuf;
-
-/// The synthetic city as a satellite source (sunny, as the tiles were
-/// trained on).
-pub struct CitySource<'a> {
-    pub city: &'a City,
-}
-
-impl SatelliteSource for CitySource<'_> {
-    fn describe(&self) -> String {
-        let c = self.city.config();
-        format!(
-            "synthetic city: seed {}, {:?}, {} m square",
-            c.seed, c.style, c.size
-        )
-    }
-
-    fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError> {
-        Ok(self.city.tile(grid, tile, px, Condition::Sunny))
-    }
-}
 
 #[derive(Args, Debug)]
 pub struct CityArgs {

@@ -273,3 +273,28 @@ impl SatelliteSource for GeoTiffSource {
         })
     }
 }
+
+/// The synthetic city as a satellite source: its sunny overhead render
+/// (the condition tiles are trained on). Its grids must be in the city's
+/// own frame (`City::area`, `City::frame`).
+#[cfg(feature = "synthetic")]
+pub struct CitySource<'a> {
+    pub city: &'a rewag_world::City,
+}
+
+#[cfg(feature = "synthetic")]
+impl SatelliteSource for CitySource<'_> {
+    fn describe(&self) -> String {
+        let c = self.city.config();
+        format!(
+            "synthetic city: seed {}, {:?}, {} m square",
+            c.seed, c.style, c.size
+        )
+    }
+
+    fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError> {
+        Ok(self
+            .city
+            .tile(grid, tile, px, rewag_world::Condition::Sunny))
+    }
+}

@@ -8,21 +8,8 @@ use rewag_data::sources::SatelliteSource;
 use rewag_data::DataError;
 use rewag_db::{build, BuildOptions, Database, DbError};
 use rewag_geo::{Enu, SearchArea, TileGrid, TileId};
-use rewag_net::{preprocess, Backbone, Layer, Model, NetConfig, Normalization, PoseEncoding};
+use rewag_net::{preprocess, Model, NetConfig};
 use rewag_world::{City, CityConfig, Condition, Style};
-
-fn tiny() -> NetConfig {
-    NetConfig {
-        backbone: Backbone::Small {
-            layers: vec![Layer::Conv(4), Layer::Pool, Layer::Conv(8), Layer::Pool],
-        },
-        heads: 2,
-        pose: PoseEncoding::Full,
-        sat_size: [32, 32],
-        ground_size: [16, 32],
-        normalization: Normalization::ImageNet,
-    }
-}
 
 struct CityTiles<'a> {
     city: &'a City,
@@ -57,7 +44,7 @@ fn setup() -> (City, TileGrid, Model) {
     .unwrap();
     let area = SearchArea::in_frame(*city.frame(), Enu::new(-300.0, -240.0), 600.0, 420.0).unwrap();
     let grid = TileGrid::new(area, 60.0).unwrap();
-    let model = Model::new(tiny(), &Device::flex(), 9).unwrap();
+    let model = Model::new(NetConfig::tiny(), &Device::flex(), 9).unwrap();
     (city, grid, model)
 }
 
@@ -116,7 +103,7 @@ fn descriptors_are_the_models_on_the_sources_tiles() {
     assert!(db.descriptor(70).is_none());
 
     // Another model is refused, naming both hashes.
-    let other = Model::new(tiny(), &Device::flex(), 10).unwrap();
+    let other = Model::new(NetConfig::tiny(), &Device::flex(), 10).unwrap();
     match db.check_model(&other) {
         Err(DbError::OtherModel {
             built_by, model, ..
@@ -171,7 +158,7 @@ fn an_interrupted_build_resumes_to_the_same_bytes() {
     );
 
     // A partial build of another model is not silently mixed in.
-    let other = Model::new(tiny(), &Device::flex(), 11).unwrap();
+    let other = Model::new(NetConfig::tiny(), &Device::flex(), 11).unwrap();
     let mut failing = CityTiles {
         city: &city,
         fail_after: Some(20),

@@ -10,34 +10,19 @@
 
 use burn::tensor::Device;
 use criterion::{criterion_group, criterion_main, Criterion};
-use rewag_data::sources::SatelliteSource;
+use rewag_data::sources::CitySource;
 use rewag_db::{build, BuildOptions};
 use rewag_filter::{
     FilterConfig, Initialization, MeasurementModel, ParticleFilter, SimilarityLikelihood,
     SimilarityModel,
 };
-use rewag_geo::{Enu, TileGrid, TileId};
+use rewag_geo::{Enu, TileGrid};
 use rewag_localize::{Buffers, FrameInput, Localizer, LocalizerConfig, TileMeasurement};
 use rewag_net::shortcut::TileCache;
 use rewag_net::Model;
 use rewag_world::{Camera, City, CityConfig, Condition, Style};
 use std::hint::black_box;
 use std::path::Path;
-
-struct CityTiles<'a>(&'a City);
-impl SatelliteSource for CityTiles<'_> {
-    fn describe(&self) -> String {
-        "bench city".into()
-    }
-    fn tile(
-        &mut self,
-        grid: &TileGrid,
-        tile: TileId,
-        px: u32,
-    ) -> Result<image::RgbImage, rewag_data::DataError> {
-        Ok(self.0.tile(grid, tile, px, Condition::Sunny))
-    }
-}
 
 const PARTICLES: usize = 30_000;
 
@@ -58,7 +43,7 @@ fn bench_frame(c: &mut Criterion) {
     let db = build(
         &dir.path().join("db.safetensors"),
         &model,
-        &mut CityTiles(&city),
+        &mut CitySource { city: &city },
         grid,
         BuildOptions {
             tile_px: model.config.sat_size[1] as u32,

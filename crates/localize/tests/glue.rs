@@ -4,29 +4,14 @@
 //! track files are well-formed.
 
 use burn::tensor::Device;
-use rewag_data::sources::SatelliteSource;
+use rewag_data::sources::CitySource;
 use rewag_db::{build, BuildOptions, Database};
 use rewag_filter::{FilterConfig, Initialization, MeasurementModel, Particles, SimilarityModel};
-use rewag_geo::{Enu, SearchArea, TileGrid, TileId};
+use rewag_geo::{Enu, SearchArea, TileGrid};
 use rewag_localize::{output, Buffers, FrameInput, Localizer, LocalizerConfig, TileMeasurement};
 use rewag_net::shortcut::TileCache;
-use rewag_net::{preprocess, Backbone, Layer, Model, NetConfig, Normalization, PoseEncoding};
+use rewag_net::{preprocess, Model, NetConfig};
 use rewag_world::{Camera, City, CityConfig, Condition, Style};
-
-struct CityTiles<'a>(&'a City);
-impl SatelliteSource for CityTiles<'_> {
-    fn describe(&self) -> String {
-        "test city".into()
-    }
-    fn tile(
-        &mut self,
-        grid: &TileGrid,
-        tile: TileId,
-        px: u32,
-    ) -> Result<image::RgbImage, rewag_data::DataError> {
-        Ok(self.0.tile(grid, tile, px, Condition::Sunny))
-    }
-}
 
 fn setup(dir: &std::path::Path) -> (City, Model, Database) {
     let city = City::new(CityConfig {
@@ -36,23 +21,14 @@ fn setup(dir: &std::path::Path) -> (City, Model, Database) {
         origin: None,
     })
     .unwrap();
-    let config = NetConfig {
-        backbone: Backbone::Small {
-            layers: vec![Layer::Conv(4), Layer::Pool, Layer::Conv(8), Layer::Pool],
-        },
-        heads: 2,
-        pose: PoseEncoding::Full,
-        sat_size: [32, 32],
-        ground_size: [16, 32],
-        normalization: Normalization::ImageNet,
-    };
+    let config = NetConfig::tiny();
     let model = Model::new(config, &Device::flex(), 3).unwrap();
     let area = SearchArea::in_frame(*city.frame(), Enu::new(-240.0, -180.0), 480.0, 360.0).unwrap();
     let grid = TileGrid::new(area, 60.0).unwrap();
     let db = build(
         &dir.join("db.safetensors"),
         &model,
-        &mut CityTiles(&city),
+        &mut CitySource { city: &city },
         grid,
         BuildOptions {
             tile_px: 32,

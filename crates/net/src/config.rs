@@ -159,6 +159,22 @@ impl NetConfig {
         }
     }
 
+    /// The smallest sensible architecture (two 3×3 convolutions, two SAFA
+    /// heads, 32×32 tiles, 32×16 ground views): for tests and examples,
+    /// where the numbers matter and the accuracy does not.
+    pub fn tiny() -> Self {
+        Self {
+            backbone: Backbone::Small {
+                layers: vec![Layer::Conv(4), Layer::Pool, Layer::Conv(8), Layer::Pool],
+            },
+            heads: 2,
+            pose: PoseEncoding::Full,
+            sat_size: [32, 32],
+            ground_size: [16, 32],
+            normalization: Normalization::ImageNet,
+        }
+    }
+
     /// Feature-map positions P of the satellite and ground branches.
     pub fn positions(&self) -> (usize, usize) {
         let r = self.backbone.reduction();

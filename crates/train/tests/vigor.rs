@@ -5,7 +5,7 @@
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_data::vigor::{Protocol, Vigor};
-use rewag_net::{Backbone, Layer, NetConfig, Normalization, PoseEncoding};
+use rewag_net::NetConfig;
 use rewag_train::pairs::{PairConfig, VigorExamples};
 use rewag_train::trainer::{train, Event, TrainConfig, VigorConfig};
 use rewag_world::export::{self, VigorOptions};
@@ -75,16 +75,7 @@ fn training_reads_a_vigor_dataset() {
 
     // A few steps of the real loop on it.
     let cfg = TrainConfig {
-        net: NetConfig {
-            backbone: Backbone::Small {
-                layers: vec![Layer::Conv(4), Layer::Pool, Layer::Conv(8), Layer::Pool],
-            },
-            heads: 2,
-            pose: PoseEncoding::Full,
-            sat_size: [32, 32],
-            ground_size: [16, 32],
-            normalization: Normalization::ImageNet,
-        },
+        net: NetConfig::tiny(),
         pairs,
         batch: 4,
         epoch_steps: 3,
