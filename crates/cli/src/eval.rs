@@ -114,7 +114,9 @@ impl Scenario {
                 size: 3400.0,
                 origin: None,
             },
-            frames: 200,
+            // The paper's Boston paths are 10–15 km; ReWAG* converged after
+            // 128–347 steps.
+            frames: 350,
             fov: 72.0,
             condition: Condition::Overcast,
             mount_yaw: 30.0,
