@@ -18,7 +18,7 @@ use memmap2::Mmap;
 use rewag_data::sources::SatelliteSource;
 use rewag_data::DataError;
 use rewag_geo::TileGrid;
-use rewag_net::{preprocess, Model};
+use rewag_net::Model;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -318,14 +318,7 @@ pub fn build(
             })
             .collect::<Result<_, _>>()?;
         let refs: Vec<&RgbImage> = images.iter().collect();
-        let d = model.satellite(preprocess::batch(
-            &refs,
-            c.sat_size,
-            c.normalization,
-            &model.device,
-        ));
-        let values = d.into_data().convert::<f32>();
-        let values = values.as_slice::<f32>().expect("f32 descriptors");
+        let values = model.tile_descriptors(&refs);
         let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
         write_atomic(&file, &bytes)?;
         done += range.len();

@@ -95,6 +95,19 @@ impl Model {
         self.net.sat_head.forward(f.reshape([b, c, h * w]), None)
     }
 
+    /// Unit descriptors of satellite tiles of any size (resized to the
+    /// model's input), row-major [tiles × D]: what a database stores.
+    pub fn tile_descriptors(&self, tiles: &[&image::RgbImage]) -> Vec<f32> {
+        let c = &self.config;
+        let d = self.satellite(crate::preprocess::batch(
+            tiles,
+            c.sat_size,
+            c.normalization,
+            &self.device,
+        ));
+        flat(d)
+    }
+
     /// Unit descriptors [B, K·C] of ground images [B, 3, H, W] at poses
     /// [B, d] (ignored by a model without pose input).
     pub fn ground(&self, images: Tensor<4>, poses: Option<Tensor<2>>) -> Tensor<2> {

@@ -45,18 +45,7 @@ pub fn tile_descriptors(
             .map(|&t| city.tile(grid, t, px, Condition::Sunny))
             .collect();
         let refs: Vec<&RgbImage> = imgs.iter().collect();
-        let d = model.satellite(preprocess::batch(
-            &refs,
-            c.sat_size,
-            c.normalization,
-            &model.device,
-        ));
-        out.extend_from_slice(
-            d.into_data()
-                .convert::<f32>()
-                .as_slice::<f32>()
-                .expect("f32"),
-        );
+        out.extend(model.tile_descriptors(&refs));
     }
     out
 }

@@ -481,18 +481,7 @@ impl Pool {
         let mut descriptors = Vec::with_capacity(tiles.len() * c.descriptor_dim());
         for chunk in tiles.chunks(64) {
             let refs: Vec<&RgbImage> = chunk.iter().map(|(_, _, img)| img).collect();
-            let d = model.satellite(preprocess::batch(
-                &refs,
-                c.sat_size,
-                c.normalization,
-                &model.device,
-            ));
-            descriptors.extend_from_slice(
-                d.into_data()
-                    .convert::<f32>()
-                    .as_slice::<f32>()
-                    .expect("f32"),
-            );
+            descriptors.extend(model.tile_descriptors(&refs));
         }
         Self { tiles, descriptors }
     }
