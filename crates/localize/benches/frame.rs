@@ -18,7 +18,6 @@ use rewag_filter::{
 };
 use rewag_geo::{Enu, TileGrid};
 use rewag_localize::{Buffers, FrameInput, Localizer, LocalizerConfig, TileMeasurement};
-use rewag_net::shortcut::TileCache;
 use rewag_net::Model;
 use rewag_world::{Camera, City, CityConfig, Condition, Style};
 use std::hint::black_box;
@@ -77,19 +76,17 @@ fn bench_frame(c: &mut Criterion) {
     group.bench_function("backbone", |b| b.iter(|| black_box(loc.scorer(&image))));
     let pf = ParticleFilter::new(config.filter.clone(), prior.clone()).unwrap();
     let particles = pf.particles().clone();
-    let (mut cache, mut buffers) = (TileCache::default(), Buffers::default());
+    let mut buffers = Buffers::default();
     let mut out = vec![0.0; PARTICLES];
     group.bench_function("shortcut", |b| {
         b.iter(|| {
-            let mut m = TileMeasurement {
-                db: &db,
-                scorer: &scorer,
-                heading: 0.3,
-                model: SimilarityModel::Gaussian { sigma: 0.1 },
-                cache: &mut cache,
-                buffers: &mut buffers,
-                shortcut: std::time::Duration::ZERO,
-            };
+            let mut m = TileMeasurement::new(
+                &db,
+                &scorer,
+                0.3,
+                SimilarityModel::Gaussian { sigma: 0.1 },
+                &mut buffers,
+            );
             m.log_likelihoods(&particles, &mut out);
             black_box(&out);
         })

@@ -9,7 +9,7 @@ use rewag_filter::{
     SimilarityModel,
 };
 use rewag_geo::{Enu, LatLon};
-use rewag_net::shortcut::{FrameScorer, TileCache};
+use rewag_net::shortcut::FrameScorer;
 use rewag_net::{preprocess, Model};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
@@ -87,7 +87,6 @@ pub struct Localizer<'a> {
     db: &'a Database,
     filter: ParticleFilter,
     similarity: SimilarityModel,
-    cache: TileCache,
     buffers: Buffers,
     steps: usize,
 }
@@ -110,7 +109,6 @@ impl<'a> Localizer<'a> {
             db,
             filter,
             similarity: config.similarity,
-            cache: TileCache::default(),
             buffers: Buffers::default(),
             steps: 0,
         })
@@ -141,15 +139,13 @@ impl<'a> Localizer<'a> {
         if self.steps > 0 {
             self.filter.predict(frame.odometry, 0.0);
         }
-        let mut measurement = TileMeasurement {
-            db: self.db,
-            scorer: &scorer,
-            heading: frame.heading,
-            model: self.similarity,
-            cache: &mut self.cache,
-            buffers: &mut self.buffers,
-            shortcut: Duration::ZERO,
-        };
+        let mut measurement = TileMeasurement::new(
+            self.db,
+            &scorer,
+            frame.heading,
+            self.similarity,
+            &mut self.buffers,
+        );
         let report = self.filter.update(&mut measurement);
         let shortcut = measurement.shortcut;
         let estimate = self.filter.estimate();

@@ -15,18 +15,38 @@ pub struct TileMeasurement<'a> {
     /// Camera heading, radians clockwise from north.
     pub heading: f64,
     pub model: SimilarityModel,
-    pub cache: &'a mut TileCache,
-    /// Per-particle buffers, kept between frames.
     pub buffers: &'a mut Buffers,
     /// Time spent here (tile lookup and shortcut), for the latency split.
     pub shortcut: Duration,
 }
 
+impl<'a> TileMeasurement<'a> {
+    pub fn new(
+        db: &'a Database,
+        scorer: &'a FrameScorer,
+        heading: f64,
+        model: SimilarityModel,
+        buffers: &'a mut Buffers,
+    ) -> Self {
+        Self {
+            db,
+            scorer,
+            heading,
+            model,
+            buffers,
+            shortcut: Duration::ZERO,
+        }
+    }
+}
+
+/// What a measurement reuses from frame to frame: the per-particle
+/// buffers and the shortcut's tile-coefficient memo.
 #[derive(Debug, Default, Clone)]
 pub struct Buffers {
     pub tiles: Vec<Option<u32>>,
     pub offsets: Vec<[f32; 2]>,
     pub similarities: Vec<f32>,
+    pub cache: TileCache,
 }
 
 impl MeasurementModel for TileMeasurement<'_> {
@@ -59,7 +79,7 @@ impl MeasurementModel for TileMeasurement<'_> {
                 offsets: &b.offsets,
                 headings: Headings::Shared(self.heading as f32),
             },
-            self.cache,
+            &mut b.cache,
             &mut b.similarities,
         );
         self.shortcut += start.elapsed();

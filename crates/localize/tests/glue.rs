@@ -9,7 +9,6 @@ use rewag_db::{build, BuildOptions, Database};
 use rewag_filter::{FilterConfig, Initialization, MeasurementModel, Particles, SimilarityModel};
 use rewag_geo::{Enu, SearchArea, TileGrid};
 use rewag_localize::{output, Buffers, FrameInput, Localizer, LocalizerConfig, TileMeasurement};
-use rewag_net::shortcut::TileCache;
 use rewag_net::{preprocess, Model, NetConfig};
 use rewag_world::{Camera, City, CityConfig, Condition, Style};
 
@@ -66,16 +65,14 @@ fn particles_are_scored_at_their_tile_and_offset() {
         Enu::new(0.0, -181.0),
     ];
     let particles = Particles::from_positions(&positions, None);
-    let (mut cache, mut buffers) = (TileCache::default(), Buffers::default());
-    let mut m = TileMeasurement {
-        db: &db,
-        scorer: &scorer,
+    let mut buffers = Buffers::default();
+    let mut m = TileMeasurement::new(
+        &db,
+        &scorer,
         heading,
-        model: SimilarityModel::Gaussian { sigma: 0.1 },
-        cache: &mut cache,
-        buffers: &mut buffers,
-        shortcut: std::time::Duration::ZERO,
-    };
+        SimilarityModel::Gaussian { sigma: 0.1 },
+        &mut buffers,
+    );
     let mut out = vec![0.0; positions.len()];
     m.log_likelihoods(&particles, &mut out);
     let grid = db.grid();
