@@ -270,25 +270,21 @@ pub fn run(a: EvalArgs) -> Result<()> {
             ev.run("KITTI-like", &Scenario::kitti(), &main, false)?;
         }
         Experiment::Pose => {
+            // Every model loads before the first run: a wrong path fails at
+            // once. The heading-only model is skipped when not asked for.
+            let heading = a.heading_model.as_deref().map(load_model).transpose()?;
+            let nopose = load_model(&model_or_default(
+                &a.nopose_model,
+                "synthetic-small-nopose.safetensors",
+            ))?;
             ev.run("C-1, pose-aware", &Scenario::c1(), &main, false)?;
-            let heading = a.heading_model.clone();
-            if let Some(p) = heading.filter(|p| p.exists()) {
-                ev.run(
-                    "C-1, heading only",
-                    &Scenario::c1(),
-                    &load_model(&p)?,
-                    false,
-                )?;
-            } else {
-                eprintln!("(no heading-only model given: --heading-model FILE)");
+            match &heading {
+                Some(m) => {
+                    ev.run("C-1, heading only", &Scenario::c1(), m, false)?;
+                }
+                None => eprintln!("(no heading-only model given: --heading-model FILE)"),
             }
-            let nopose = model_or_default(&a.nopose_model, "synthetic-small-nopose.safetensors");
-            ev.run(
-                "C-1, no pose (WAG)",
-                &Scenario::c1(),
-                &load_model(&nopose)?,
-                false,
-            )?;
+            ev.run("C-1, no pose (WAG)", &Scenario::c1(), &nopose, false)?;
         }
         Experiment::Resampling => {
             ev.run(
@@ -301,14 +297,15 @@ pub fn run(a: EvalArgs) -> Result<()> {
         }
         Experiment::Retrieval => unreachable!("handled above"),
         Experiment::FancyPca => {
-            ev.run("Boston-like, Fancy PCA", &Scenario::boston(), &main, false)?;
-            let Some(p) = a.no_pca_model.clone() else {
+            let Some(p) = &a.no_pca_model else {
                 bail!("give the model trained without Fancy PCA: --no-pca-model FILE");
             };
+            let no_pca = load_model(p)?;
+            ev.run("Boston-like, Fancy PCA", &Scenario::boston(), &main, false)?;
             ev.run(
                 "Boston-like, no Fancy PCA",
                 &Scenario::boston(),
-                &load_model(&p)?,
+                &no_pca,
                 false,
             )?;
         }
@@ -329,18 +326,16 @@ fn retrieval(a: &EvalArgs, main: &Model) -> Result<()> {
     })?;
     let grid = TileGrid::new(*city.area(), TileGrid::DEFAULT_TILE_SIDE)?;
     let mut models = vec![("pose-aware".to_string(), main.clone())];
+    // The shipped no-pose model when it is there; the others when asked
+    // for (and then they must load).
+    let nopose = model_or_default(&a.nopose_model, "synthetic-small-nopose.safetensors");
+    let nopose = (a.nopose_model.is_some() || nopose.exists()).then_some(nopose);
     for (name, path) in [
-        (
-            "no pose",
-            Some(model_or_default(
-                &a.nopose_model,
-                "synthetic-small-nopose.safetensors",
-            )),
-        ),
+        ("no pose", nopose),
         ("heading only", a.heading_model.clone()),
         ("no Fancy PCA", a.no_pca_model.clone()),
     ] {
-        if let Some(p) = path.filter(|p| p.exists()) {
+        if let Some(p) = path {
             models.push((name.to_string(), load_model(&p)?));
         }
     }
