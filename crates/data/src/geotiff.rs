@@ -1,8 +1,9 @@
 //! GeoTIFF orthophotos in pure Rust: strip and tiled layouts, uncompressed,
-//! deflate, LZW and JPEG (via the `tiff` crate), georeferenced by
+//! deflate and LZW (via the `tiff` crate) and JPEG (via [`crate::jpeg`]), georeferenced by
 //! ModelTiepoint + ModelPixelScale and the GeoKey directory's EPSG code.
 
 use crate::error::DataError;
+use crate::jpeg;
 use crate::projection::Crs;
 use std::path::{Path, PathBuf};
 use tiff::decoder::{Decoder, DecodingResult};
@@ -104,10 +105,14 @@ impl GeoTiff {
             .map_err(|e| err(e.to_string()))?
             .unwrap_or(1);
         let samples = if compression == 7 && bands == 3 {
-            // JPEG: decoded here with libjpeg's colour conversion and fancy
-            // chroma upsampling, as GDAL does (the `tiff` crate's decoder
-            // returns raw YCbCr with other upsampling).
-            read_jpeg_chunks(&mut dec, (w as usize, h as usize)).map_err(err)?
+            // JPEG: decoded here as GDAL's libjpeg 9 decodes it (see
+            // `jpeg`); the `tiff` crate's decoder returns raw YCbCr.
+            let colour = if matches!(colour, tiff::ColorType::YCbCr(_)) {
+                jpeg::Colour::YCbCr
+            } else {
+                jpeg::Colour::AsStored
+            };
+            read_jpeg_chunks(&mut dec, (w as usize, h as usize), colour).map_err(err)?
         } else {
             match dec
                 .read_image()
@@ -186,6 +191,7 @@ impl GeoTiff {
 fn read_jpeg_chunks<R: std::io::Read + std::io::Seek>(
     dec: &mut Decoder<R>,
     (width, height): (usize, usize),
+    colour: jpeg::Colour,
 ) -> Result<Vec<u8>, String> {
     let tag_vec = |dec: &mut Decoder<R>, tag: Tag| -> Result<Option<Vec<u64>>, String> {
         dec.find_tag_unsigned_vec::<u64>(tag)
@@ -252,17 +258,8 @@ fn read_jpeg_chunks<R: std::io::Read + std::io::Seek>(
         } else {
             chunk
         };
-        let mut jd = jpeg_decoder::Decoder::new(std::io::Cursor::new(stream));
-        jd.set_color_transform(jpeg_decoder::ColorTransform::YCbCr);
-        let pixels = jd.decode().map_err(|e| format!("JPEG chunk {k}: {e}"))?;
-        let info = jd.info().ok_or(format!("JPEG chunk {k}: no header"))?;
-        let (tw, th) = (usize::from(info.width), usize::from(info.height));
-        if pixels.len() != tw * th * 3 {
-            return Err(format!(
-                "JPEG chunk {k}: {} bytes for {tw}×{th} RGB",
-                pixels.len()
-            ));
-        }
+        let (pixels, tw, th) =
+            decode_chunk(&stream, colour).map_err(|e| format!("JPEG chunk {k}: {e}"))?;
         let (x0, y0) = ((k % across) * cw, (k / across) * ch);
         for r in 0..th.min(height.saturating_sub(y0)) {
             let n = tw.min(width.saturating_sub(x0)) * 3;
@@ -271,4 +268,27 @@ fn read_jpeg_chunks<R: std::io::Read + std::io::Seek>(
         }
     }
     Ok(out)
+}
+
+/// One JPEG chunk as RGB: baseline streams by [`jpeg::decode`] (GDAL's
+/// upsampling), anything it does not cover by the `jpeg-decoder` crate.
+fn decode_chunk(stream: &[u8], colour: jpeg::Colour) -> Result<(Vec<u8>, usize, usize), String> {
+    match jpeg::decode(stream, colour) {
+        Ok(img) if img.components == 3 => return Ok((img.pixels, img.width, img.height)),
+        Ok(img) => return Err(format!("{} components, expected 3", img.components)),
+        Err(jpeg::JpegError::Unsupported(_)) => {}
+        Err(e) => return Err(e.to_string()),
+    }
+    let mut jd = jpeg_decoder::Decoder::new(std::io::Cursor::new(stream));
+    jd.set_color_transform(match colour {
+        jpeg::Colour::YCbCr => jpeg_decoder::ColorTransform::YCbCr,
+        jpeg::Colour::AsStored => jpeg_decoder::ColorTransform::None,
+    });
+    let pixels = jd.decode().map_err(|e| e.to_string())?;
+    let info = jd.info().ok_or("no header")?;
+    let (tw, th) = (usize::from(info.width), usize::from(info.height));
+    if pixels.len() != tw * th * 3 {
+        return Err(format!("{} bytes for {tw}×{th} RGB", pixels.len()));
+    }
+    Ok((pixels, tw, th))
 }

@@ -10,6 +10,7 @@
 pub mod crop;
 mod error;
 pub mod geotiff;
+pub mod jpeg;
 pub mod kitti;
 pub mod projection;
 pub mod sequence;

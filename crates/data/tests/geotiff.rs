@@ -94,14 +94,14 @@ fn cogeo_pixels_match_gdals_decode() {
     }
     let total = t.width * t.height * 3;
     eprintln!("cogeo.tif: max |ours − GDAL| = {worst} levels, {off} of {total} samples differ, {within} within ±2");
-    // Issue #6 asks for ±2 everywhere; we are not there: our JPEG chroma
-    // upsampling differs from GDAL's libjpeg at 16-px MCU borders (up to
-    // ~13 levels in blue). What holds, and is asserted, is below.
-    assert!(
-        within as f64 >= 0.99 * total as f64,
-        "only {within} of {total} samples within ±2 of GDAL"
+    // GDAL decodes with IJG libjpeg 9 (DCT-scaled chroma upsampling);
+    // `rewag_data::jpeg` does the same in floating point.
+    assert_eq!(
+        within,
+        total,
+        "{} samples beyond ±2 of GDAL",
+        total - within
     );
-    assert!(worst <= 16, "max difference {worst} levels");
 }
 
 #[test]
