@@ -74,10 +74,31 @@ pub fn road_position(city: &City, rng: &mut impl Rng) -> Enu {
     }
 }
 
-/// Draws one example.
+/// A random road position within `half` metres (each axis) of `centre`,
+/// or anywhere on the city's roads where that square has too little road.
+pub fn road_position_near(city: &City, centre: Enu, half: f64, rng: &mut impl Rng) -> Enu {
+    let h = city.config().size / 2.0 - 100.0;
+    for _ in 0..256 {
+        let p = Enu::new(
+            (centre.x + rng.random_range(-half..half)).clamp(-h, h),
+            (centre.y + rng.random_range(-half..half)).clamp(-h, h),
+        );
+        if on_road(city.plan().surface(p)) {
+            return p;
+        }
+    }
+    road_position(city, rng)
+}
+
+/// Draws one example at a random road position.
 pub fn example(city: &City, cfg: &PairConfig, rng: &mut impl Rng) -> Example {
-    let t = cfg.tile_side;
     let position = road_position(city, rng);
+    example_at(city, cfg, position, rng)
+}
+
+/// Draws one example at `position`: heading, condition and tile offsets.
+pub fn example_at(city: &City, cfg: &PairConfig, position: Enu, rng: &mut impl Rng) -> Example {
+    let t = cfg.tile_side;
     let heading = rng.random_range(0.0..std::f64::consts::TAU);
     let condition = cfg.conditions[rng.random_range(0..cfg.conditions.len().max(1))];
     let cam = Camera::street(

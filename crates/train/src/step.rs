@@ -21,9 +21,30 @@ pub struct BatchScores {
     pub pos: Tensor<1>,
     pub semi: Tensor<1>,
     pub neg: Tensor<2>,
+    /// 1 where `neg` is a true negative; 0 where another example's positive
+    /// tile contains this example's pose (a false negative, left out).
+    pub valid: Tensor<2>,
 }
 
-pub fn scores(model: &Model, batch: &[Example], rng: &mut impl Rng) -> BatchScores {
+/// Whether the positive tile of `other` contains the pose of `e`. With
+/// `tile_side` None (examples without a shared metric frame, as VIGOR's)
+/// no pair is.
+fn contains(other: &Example, e: &Example, tile_side: Option<f64>) -> bool {
+    tile_side.is_some_and(|t| {
+        let cx = other.position.x - other.positive_offset[0] * t;
+        let cy = other.position.y - other.positive_offset[1] * t;
+        (e.position.x - cx).abs().max((e.position.y - cy).abs()) < t / 2.0
+    })
+}
+
+/// `tile_side`: the tile side when the examples' positions share one
+/// metric frame, so that false in-batch negatives can be left out.
+pub fn scores(
+    model: &Model,
+    batch: &[Example],
+    tile_side: Option<f64>,
+    rng: &mut impl Rng,
+) -> BatchScores {
     let c = &model.config;
     let b = batch.len();
     let device = &model.device;
@@ -49,6 +70,7 @@ pub fn scores(model: &Model, batch: &[Example], rng: &mut impl Rng) -> BatchScor
     let [_, ch, h, w] = features.dims();
     let features = features.reshape([b, ch, h * w]);
     let (mut pos, mut semi, mut neg) = (Vec::new(), Vec::new(), Vec::new());
+    let mut valid = Vec::with_capacity(b * b);
     for (i, e) in batch.iter().enumerate() {
         // Poses for this ground view: positive, semi-positive, then one per negative.
         let mut u = vec![
@@ -79,6 +101,12 @@ pub fn scores(model: &Model, batch: &[Example], rng: &mut impl Rng) -> BatchScor
             .into_iter()
             .chain((0..b).filter(|&j| j != i))
             .collect();
+        valid.push(1.0f32); // the hard negative never contains the pose
+        valid.extend(
+            (0..b)
+                .filter(|&j| j != i)
+                .map(|j| f32::from(u8::from(!contains(&batch[j], e, tile_side)))),
+        );
         let idx = Tensor::<1, burn::tensor::Int>::from_data(
             TensorData::new(
                 targets.iter().map(|&t| t as i64).collect::<Vec<_>>(),
@@ -95,14 +123,21 @@ pub fn scores(model: &Model, batch: &[Example], rng: &mut impl Rng) -> BatchScor
         pos: Tensor::cat(pos, 0),
         semi: Tensor::cat(semi, 0),
         neg: Tensor::cat(neg, 0),
+        valid: Tensor::from_data(TensorData::new(valid, [b, b]), device),
     }
 }
 
-/// The batch loss.
-pub fn loss(model: &Model, batch: &[Example], which: Loss, rng: &mut impl Rng) -> Tensor<1> {
-    let s = scores(model, batch, rng);
+/// The batch loss (`tile_side` as for [`scores`]).
+pub fn loss(
+    model: &Model,
+    batch: &[Example],
+    which: Loss,
+    tile_side: Option<f64>,
+    rng: &mut impl Rng,
+) -> Tensor<1> {
+    let s = scores(model, batch, tile_side, rng);
     match which {
-        Loss::Triplet { alpha } => soft_margin_triplet(s.pos, s.neg, alpha),
-        Loss::Trinomial(t) => t.loss(s.pos, s.semi, s.neg),
+        Loss::Triplet { alpha } => soft_margin_triplet(s.pos, s.neg, s.valid, alpha),
+        Loss::Trinomial(t) => t.loss(s.pos, s.semi, s.neg, s.valid),
     }
 }

@@ -5,7 +5,9 @@
 use crate::checkpoint::{self, CheckpointError};
 use crate::eval::{recall, tile_descriptors, Recall};
 use crate::loss::Trinomial;
-use crate::pairs::{example, road_position, Example, PairConfig, VigorExamples};
+use crate::pairs::{
+    example, example_at, road_position, road_position_near, Example, PairConfig, VigorExamples,
+};
 use crate::step::{loss, Loss};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::Device;
@@ -36,6 +38,11 @@ pub struct TrainConfig {
     pub validation_queries: usize,
     pub pairs: PairConfig,
     pub batch: usize,
+    /// Side (metres) of the square a batch's examples are drawn from, around
+    /// a random road position of its city; 0: anywhere in the city. A small
+    /// square makes the in-batch negatives neighbouring places, which the
+    /// network must tell apart as the particles in nearby tiles must be.
+    pub batch_area: f64,
     pub learning_rate: f64,
     /// Steps per epoch: the unit of validation, checkpoints and mining.
     pub epoch_steps: usize,
@@ -53,6 +60,9 @@ pub struct TrainConfig {
     /// contain its pose. 0: a random tile one to two sides away instead.
     pub mining_pool: usize,
     pub out: PathBuf,
+    /// A model file to start from instead of a fresh initialization (fine-
+    /// tuning); its architecture must be `net`.
+    pub init: Option<PathBuf>,
     /// Checkpoint folder (default: `out` with the extension `.ckpt`).
     pub checkpoint: Option<PathBuf>,
     /// Train on a VIGOR dataset instead of the synthetic cities (validation
@@ -97,6 +107,7 @@ impl Default for TrainConfig {
             validation_queries: 100,
             pairs: PairConfig::default(),
             batch: 16,
+            batch_area: 0.0,
             learning_rate: 1e-3,
             epoch_steps: 200,
             triplet_epochs: 30,
@@ -106,6 +117,7 @@ impl Default for TrainConfig {
             fancy_pca: 0.0,
             mining_pool: 0,
             out: PathBuf::from("models/model.safetensors"),
+            init: None,
             checkpoint: None,
             vigor: None,
         }
@@ -286,6 +298,14 @@ pub fn batch_at(
     source: &ExampleSource,
     step: usize,
 ) -> Result<Vec<(usize, Example)>, TrainError> {
+    // The centre of the batch's square, when batches are local.
+    let centre = match source {
+        ExampleSource::Cities(cities) if cfg.batch_area > 0.0 => Some(road_position(
+            &cities[step % cities.len()],
+            &mut seeded(cfg.seed, 5, step as u64),
+        )),
+        _ => None,
+    };
     (0..cfg.batch)
         .into_par_iter()
         .map(|i| {
@@ -297,7 +317,16 @@ pub fn batch_at(
                     // places of the same city, so the network must tell
                     // places apart, not cities (whose styles differ).
                     let c = step % cities.len();
-                    (c, example(&cities[c], &cfg.pairs, &mut rng))
+                    let city = &cities[c];
+                    let e = match centre {
+                        Some(centre) => {
+                            let half = cfg.batch_area / 2.0;
+                            let p = road_position_near(city, centre, half, &mut rng);
+                            example_at(city, &cfg.pairs, p, &mut rng)
+                        }
+                        None => example(city, &cfg.pairs, &mut rng),
+                    };
+                    (c, e)
                 }
                 ExampleSource::Vigor(v) => (usize::MAX, v.example(&cfg.pairs, &mut rng)?),
             };
@@ -363,11 +392,13 @@ pub fn train(
             });
             (r.step, r.model, r.optimizer)
         }
-        None => (
-            0,
-            Model::new(cfg.net.clone(), &device, cfg.seed)?,
-            optimizer(),
-        ),
+        None => {
+            let model = match &cfg.init {
+                Some(path) => Model::load(path, Some(&cfg.net), &device)?,
+                None => Model::new(cfg.net.clone(), &device, cfg.seed)?,
+            };
+            (0, model, optimizer())
+        }
     };
     let total = cfg.total_steps();
     let mut last = None;
@@ -400,7 +431,14 @@ pub fn train(
         } else {
             Loss::Trinomial(cfg.trinomial)
         };
-        let l = loss(&model, &batch, which, &mut seeded(cfg.seed, 2, step as u64));
+        let positioned = matches!(source, ExampleSource::Cities(_)).then_some(cfg.pairs.tile_side);
+        let l = loss(
+            &model,
+            &batch,
+            which,
+            positioned,
+            &mut seeded(cfg.seed, 2, step as u64),
+        );
         let value = l
             .clone()
             .into_data()

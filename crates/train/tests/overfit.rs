@@ -46,7 +46,7 @@ fn adam_steps_on_one_batch_lower_both_losses() {
         for _ in 0..25 {
             // The same negative offsets every step: a fixed objective.
             let mut r = Pcg64Mcg::seed_from_u64(9);
-            let l = loss(&model, &batch, which, &mut r);
+            let l = loss(&model, &batch, which, Some(cfg.tile_side), &mut r);
             losses.push(value(l.clone()));
             let grads = GradientsParams::from_grads(l.backward(), &model.net);
             model.net = opt.step(1e-3, model.net, grads);

@@ -1,0 +1,102 @@
+//! How batches are composed: local batches stay in their square, and an
+//! example whose pose lies in another's positive tile is not that example's
+//! negative.
+
+use burn::tensor::Device;
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
+use rewag_geo::Enu;
+use rewag_net::{Model, NetConfig};
+use rewag_train::pairs::{example_at, PairConfig};
+use rewag_train::step::scores;
+use rewag_train::trainer::{batch_at, ExampleSource, TrainConfig};
+use rewag_world::{City, CityConfig, Style};
+
+fn city() -> City {
+    City::new(CityConfig {
+        seed: 31,
+        style: Style::Grid,
+        size: 1500.0,
+        origin: None,
+    })
+    .unwrap()
+}
+
+fn small_pairs() -> PairConfig {
+    PairConfig {
+        tile_px: 32,
+        ground_size: [32, 16],
+        ..PairConfig::default()
+    }
+}
+
+/// Largest extent (metres, either axis) of a batch's positions.
+fn spread(cfg: &TrainConfig, source: &ExampleSource, step: usize) -> f64 {
+    let batch = batch_at(cfg, source, step).unwrap();
+    let (xs, ys): (Vec<f64>, Vec<f64>) = batch
+        .iter()
+        .map(|(_, e)| (e.position.x, e.position.y))
+        .unzip();
+    let range = |v: &[f64]| {
+        v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
+    };
+    range(&xs).max(range(&ys))
+}
+
+#[test]
+fn local_batches_stay_in_their_square() {
+    let source = ExampleSource::Cities(vec![city()]);
+    let mut cfg = TrainConfig {
+        batch: 12,
+        pairs: small_pairs(),
+        batch_area: 300.0,
+        ..TrainConfig::default()
+    };
+    for step in 0..4 {
+        let s = spread(&cfg, &source, step);
+        assert!(s <= 300.0, "step {step}: positions spread over {s:.0} m");
+    }
+    // Drawn from the whole city, the same batches spread much wider.
+    cfg.batch_area = 0.0;
+    let widest = (0..4).map(|s| spread(&cfg, &source, s)).fold(0.0, f64::max);
+    assert!(
+        widest > 600.0,
+        "whole-city batches spread only {widest:.0} m"
+    );
+}
+
+#[test]
+fn a_tile_that_contains_the_pose_is_no_negative() {
+    let city = city();
+    let cfg = small_pairs();
+    let mut rng = Pcg64Mcg::seed_from_u64(4);
+    let t = cfg.tile_side;
+    // Two examples 10 m apart (each inside the other's positive tile, whose
+    // centre is within T/4 of its pose) and one far away.
+    let poses = [
+        Enu::new(0.0, 0.0),
+        Enu::new(10.0, 0.0),
+        Enu::new(400.0, 300.0),
+    ];
+    let batch: Vec<_> = poses
+        .iter()
+        .map(|&p| example_at(&city, &cfg, p, &mut rng))
+        .collect();
+    let model = Model::new(NetConfig::tiny(), &Device::flex(), 1).unwrap();
+    let mut valid = |tile_side| {
+        let s = scores(&model, &batch, tile_side, &mut rng);
+        s.valid
+            .into_data()
+            .convert::<f32>()
+            .as_slice::<f32>()
+            .unwrap()
+            .to_vec()
+    };
+    // Rows: the hard negative first, then the other examples in order.
+    assert_eq!(
+        valid(Some(t)),
+        vec![1.0, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0]
+    );
+    // Without a shared metric frame nothing is left out.
+    assert_eq!(valid(None), vec![1.0; 9]);
+}
