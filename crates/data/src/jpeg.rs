@@ -476,7 +476,7 @@ fn decode_scan(
                     if s > 16 {
                         return Err(JpegError::Malformed("DC category over 16".into()));
                     }
-                    pred[ci] += bits.signed(u32::from(s));
+                    pred[ci] = pred[ci].wrapping_add(bits.signed(u32::from(s)));
                     coef[0] = pred[ci] as f32 * f32::from(q[0]);
                     let mut k = 1;
                     while k < 64 {

@@ -16,7 +16,8 @@ pub enum Loss {
 /// Similarities of a batch: each ground view against its positive and
 /// semi-positive tile (at their true offsets), and against negatives at a
 /// random offset (as a particle in a wrong tile would see them): its own
-/// hard negative (a nearby tile) and every other example's positive tile.
+/// hard negative (a nearby tile) and every other example's positive tile;
+/// optionally its own positive tile at a wrong offset ([`Negatives`]).
 pub struct BatchScores {
     pub pos: Tensor<1>,
     pub semi: Tensor<1>,
@@ -37,14 +38,43 @@ fn contains(other: &Example, e: &Example, tile_side: Option<f64>) -> bool {
     })
 }
 
-/// `tile_side`: the tile side when the examples' positions share one
-/// metric frame, so that false in-batch negatives can be left out.
+/// Which negatives a batch has besides each example's hard negative and
+/// the other examples' positive tiles.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Negatives {
+    /// The tile side when the examples' positions share one metric frame,
+    /// so that false in-batch negatives can be left out.
+    pub tile_side: Option<f64>,
+    /// Also each positive tile seen at a wrong in-tile offset (at least
+    /// [`WRONG_OFFSET`] tile sides from the true one), for models whose pose
+    /// input has the offset: the pairs that teach it to place the camera
+    /// within its tile, as the particles of the true tile must be told apart.
+    pub wrong_offset: bool,
+}
+
+/// Least distance (tile sides, either axis) of a wrong-offset negative's
+/// offset from the true one.
+pub const WRONG_OFFSET: f64 = 0.35;
+
+/// An in-tile offset in [−½, ½]² at least [`WRONG_OFFSET`] from `truth`.
+fn wrong_offset(truth: [f64; 2], rng: &mut impl Rng) -> [f64; 2] {
+    loop {
+        let o = [rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)];
+        if (o[0] - truth[0]).abs().max((o[1] - truth[1]).abs()) >= WRONG_OFFSET {
+            return o;
+        }
+    }
+}
+
 pub fn scores(
     model: &Model,
     batch: &[Example],
-    tile_side: Option<f64>,
+    negatives: Negatives,
     rng: &mut impl Rng,
 ) -> BatchScores {
+    let tile_side = negatives.tile_side;
+    let wrong = negatives.wrong_offset && model.config.pose == rewag_net::PoseEncoding::Full;
+    let m = batch.len() + usize::from(wrong);
     let c = &model.config;
     let b = batch.len();
     let device = &model.device;
@@ -92,6 +122,10 @@ pub fn scores(
                 rng.random_range(-0.5..0.5),
             )
         }));
+        if wrong {
+            let o = wrong_offset(e.positive_offset, rng);
+            u.push(c.pose.encode(e.heading as f32, o[0] as f32, o[1] as f32));
+        }
         let f = features.clone().narrow(0, i, 1).reshape([ch, h * w]);
         let g = model
             .net
@@ -100,6 +134,7 @@ pub fn scores(
         let targets: Vec<usize> = [i, b + i, 2 * b + i]
             .into_iter()
             .chain((0..b).filter(|&j| j != i))
+            .chain(wrong.then_some(i))
             .collect();
         valid.push(1.0f32); // the hard negative never contains the pose
         valid.extend(
@@ -107,6 +142,9 @@ pub fn scores(
                 .filter(|&j| j != i)
                 .map(|j| f32::from(u8::from(!contains(&batch[j], e, tile_side)))),
         );
+        if wrong {
+            valid.push(1.0);
+        }
         let idx = Tensor::<1, burn::tensor::Int>::from_data(
             TensorData::new(
                 targets.iter().map(|&t| t as i64).collect::<Vec<_>>(),
@@ -114,28 +152,28 @@ pub fn scores(
             ),
             device,
         );
-        let s = (g * sat.clone().select(0, idx)).sum_dim(1).reshape([b + 2]);
+        let s = (g * sat.clone().select(0, idx)).sum_dim(1).reshape([m + 2]);
         pos.push(s.clone().narrow(0, 0, 1));
         semi.push(s.clone().narrow(0, 1, 1));
-        neg.push(s.narrow(0, 2, b).reshape([1, b]));
+        neg.push(s.narrow(0, 2, m).reshape([1, m]));
     }
     BatchScores {
         pos: Tensor::cat(pos, 0),
         semi: Tensor::cat(semi, 0),
         neg: Tensor::cat(neg, 0),
-        valid: Tensor::from_data(TensorData::new(valid, [b, b]), device),
+        valid: Tensor::from_data(TensorData::new(valid, [b, m]), device),
     }
 }
 
-/// The batch loss (`tile_side` as for [`scores`]).
+/// The batch loss.
 pub fn loss(
     model: &Model,
     batch: &[Example],
     which: Loss,
-    tile_side: Option<f64>,
+    negatives: Negatives,
     rng: &mut impl Rng,
 ) -> Tensor<1> {
-    let s = scores(model, batch, tile_side, rng);
+    let s = scores(model, batch, negatives, rng);
     match which {
         Loss::Triplet { alpha } => soft_margin_triplet(s.pos, s.neg, s.valid, alpha),
         Loss::Trinomial(t) => t.loss(s.pos, s.semi, s.neg, s.valid),

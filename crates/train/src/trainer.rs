@@ -8,7 +8,7 @@ use crate::loss::Trinomial;
 use crate::pairs::{
     example, example_at, road_position, road_position_near, Example, PairConfig, VigorExamples,
 };
-use crate::step::{loss, Loss};
+use crate::step::{loss, Loss, Negatives};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::Device;
 use image::RgbImage;
@@ -43,6 +43,9 @@ pub struct TrainConfig {
     /// square makes the in-batch negatives neighbouring places, which the
     /// network must tell apart as the particles in nearby tiles must be.
     pub batch_area: f64,
+    /// Add each positive tile at a wrong in-tile offset as a negative
+    /// (pose-aware models; see `step::Negatives::wrong_offset`).
+    pub wrong_offset_negatives: bool,
     pub learning_rate: f64,
     /// Steps per epoch: the unit of validation, checkpoints and mining.
     pub epoch_steps: usize,
@@ -108,6 +111,7 @@ impl Default for TrainConfig {
             pairs: PairConfig::default(),
             batch: 16,
             batch_area: 0.0,
+            wrong_offset_negatives: false,
             learning_rate: 1e-3,
             epoch_steps: 200,
             triplet_epochs: 30,
@@ -431,12 +435,15 @@ pub fn train(
         } else {
             Loss::Trinomial(cfg.trinomial)
         };
-        let positioned = matches!(source, ExampleSource::Cities(_)).then_some(cfg.pairs.tile_side);
+        let negatives = Negatives {
+            tile_side: matches!(source, ExampleSource::Cities(_)).then_some(cfg.pairs.tile_side),
+            wrong_offset: cfg.wrong_offset_negatives,
+        };
         let l = loss(
             &model,
             &batch,
             which,
-            positioned,
+            negatives,
             &mut seeded(cfg.seed, 2, step as u64),
         );
         let value = l

@@ -8,7 +8,7 @@ use rand_pcg::Pcg64Mcg;
 use rewag_geo::Enu;
 use rewag_net::{Model, NetConfig};
 use rewag_train::pairs::{example_at, PairConfig};
-use rewag_train::step::scores;
+use rewag_train::step::{scores, Negatives};
 use rewag_train::trainer::{batch_at, ExampleSource, TrainConfig};
 use rewag_world::{City, CityConfig, Style};
 
@@ -84,7 +84,11 @@ fn a_tile_that_contains_the_pose_is_no_negative() {
         .collect();
     let model = Model::new(NetConfig::tiny(), &Device::flex(), 1).unwrap();
     let mut valid = |tile_side| {
-        let s = scores(&model, &batch, tile_side, &mut rng);
+        let negatives = Negatives {
+            tile_side,
+            wrong_offset: false,
+        };
+        let s = scores(&model, &batch, negatives, &mut rng);
         s.valid
             .into_data()
             .convert::<f32>()
@@ -99,4 +103,94 @@ fn a_tile_that_contains_the_pose_is_no_negative() {
     );
     // Without a shared metric frame nothing is left out.
     assert_eq!(valid(None), vec![1.0; 9]);
+}
+
+#[test]
+fn wrong_offset_negatives_only_where_the_pose_has_the_offset() {
+    use rewag_net::PoseEncoding;
+    let city = city();
+    let cfg = small_pairs();
+    let mut rng = Pcg64Mcg::seed_from_u64(5);
+    let poses = [
+        Enu::new(0.0, 0.0),
+        Enu::new(300.0, 0.0),
+        Enu::new(0.0, 300.0),
+    ];
+    let batch: Vec<_> = poses
+        .iter()
+        .map(|&p| example_at(&city, &cfg, p, &mut rng))
+        .collect();
+    let negatives = Negatives {
+        tile_side: Some(cfg.tile_side),
+        wrong_offset: true,
+    };
+    for (pose, columns) in [
+        (PoseEncoding::Full, 4),
+        (PoseEncoding::HeadingOnly, 3),
+        (PoseEncoding::None, 3),
+    ] {
+        let net = NetConfig {
+            pose,
+            ..NetConfig::tiny()
+        };
+        let model = Model::new(net, &Device::flex(), 1).unwrap();
+        let s = scores(&model, &batch, negatives, &mut rng);
+        assert_eq!(s.neg.dims(), [3, columns], "{pose:?}");
+        assert_eq!(s.valid.dims(), [3, columns], "{pose:?}");
+    }
+}
+
+/// Mean over examples of (positive − wrong-offset negative) similarity.
+fn offset_margin(model: &Model, batch: &[rewag_train::pairs::Example], seed: u64) -> f32 {
+    let negatives = Negatives {
+        tile_side: Some(60.0),
+        wrong_offset: true,
+    };
+    let s = scores(model, batch, negatives, &mut Pcg64Mcg::seed_from_u64(seed));
+    let [b, m] = s.neg.dims();
+    let pos = s.pos.into_data().convert::<f32>();
+    let neg = s.neg.into_data().convert::<f32>();
+    let (pos, neg) = (
+        pos.as_slice::<f32>().unwrap(),
+        neg.as_slice::<f32>().unwrap(),
+    );
+    (0..b).map(|i| pos[i] - neg[i * m + m - 1]).sum::<f32>() / b as f32
+}
+
+#[test]
+fn wrong_offset_negatives_teach_the_offset_input() {
+    use burn::optim::{AdamConfig, GradientsParams};
+    use rewag_train::step::{loss, Loss};
+    let city = city();
+    let cfg = small_pairs();
+    let mut rng = Pcg64Mcg::seed_from_u64(6);
+    let batch: Vec<_> = (0..4)
+        .map(|k| example_at(&city, &cfg, Enu::new(250.0 * k as f64, 0.0), &mut rng))
+        .collect();
+    let device = Device::flex().autodiff();
+    let mut model = Model::new(NetConfig::tiny(), &device, 3).unwrap();
+    let before = offset_margin(&model, &batch, 1);
+    let mut opt = AdamConfig::new().init();
+    let negatives = Negatives {
+        tile_side: Some(cfg.tile_side),
+        wrong_offset: true,
+    };
+    for step in 0..40 {
+        let l = loss(
+            &model,
+            &batch,
+            Loss::Triplet { alpha: 10.0 },
+            negatives,
+            &mut Pcg64Mcg::seed_from_u64(step),
+        );
+        let grads = GradientsParams::from_grads(l.backward(), &model.net);
+        model.net = opt.step(3e-3, model.net, grads);
+    }
+    // Scored at wrong offsets it never trained on (another seed).
+    let after = offset_margin(&model, &batch, 99);
+    eprintln!("positive − wrong-offset similarity: {before:.4} → {after:.4}");
+    assert!(
+        before.abs() < 0.01 && after > 0.05,
+        "positive − wrong-offset similarity: {before:.4} → {after:.4}"
+    );
 }

@@ -9,7 +9,7 @@ use rand_pcg::Pcg64Mcg;
 use rewag_net::{Model, NetConfig};
 use rewag_train::loss::Trinomial;
 use rewag_train::pairs::{example, PairConfig};
-use rewag_train::step::{loss, Loss};
+use rewag_train::step::{loss, Loss, Negatives};
 use rewag_world::{City, CityConfig, Style};
 
 fn value(t: burn::tensor::Tensor<1>) -> f32 {
@@ -46,7 +46,16 @@ fn adam_steps_on_one_batch_lower_both_losses() {
         for _ in 0..25 {
             // The same negative offsets every step: a fixed objective.
             let mut r = Pcg64Mcg::seed_from_u64(9);
-            let l = loss(&model, &batch, which, Some(cfg.tile_side), &mut r);
+            let l = loss(
+                &model,
+                &batch,
+                which,
+                Negatives {
+                    tile_side: Some(cfg.tile_side),
+                    wrong_offset: true,
+                },
+                &mut r,
+            );
             losses.push(value(l.clone()));
             let grads = GradientsParams::from_grads(l.backward(), &model.net);
             model.net = opt.step(1e-3, model.net, grads);
