@@ -64,6 +64,12 @@ pub struct EvalArgs {
     /// σ of the Gaussian similarity model.
     #[arg(long, default_value_t = 0.1)]
     similarity_sigma: f64,
+    /// Instead of one σ for every model, each model's own: the RMS gap
+    /// between the best tile's score and the true tile's at the true pose,
+    /// over 500 views of the held-out validation city (organic, seed 202)
+    /// at the experiment's FOV and condition.
+    #[arg(long, conflicts_with = "similarity_sigma")]
+    calibrate_sigma: bool,
     /// Ground views for `retrieval`.
     #[arg(long, default_value_t = 2000)]
     queries: usize,
@@ -147,6 +153,35 @@ struct Evaluator {
     runs: u64,
     particles: usize,
     similarity_sigma: f64,
+    calibrate_sigma: bool,
+}
+
+/// A model's measurement noise in similarity units (see
+/// `EvalArgs::calibrate_sigma`), measured on the validation city.
+fn calibrated_sigma(model: &Model, s: &Scenario) -> Result<f64> {
+    use rand::SeedableRng;
+    let city = City::new(CityConfig {
+        seed: 202,
+        style: Style::Organic,
+        size: 2000.0,
+        origin: None,
+    })?;
+    let grid = TileGrid::new(*city.area(), TileGrid::DEFAULT_TILE_SIDE)?;
+    let px = model.config.sat_size[1] as u32;
+    let tiles = rewag_train::eval::tile_descriptors(model, &city, &grid, px, 64);
+    let [h, w] = model.config.ground_size;
+    let r = rewag_train::eval::recall(
+        model,
+        &city,
+        &grid,
+        &tiles,
+        500,
+        s.fov,
+        [w as u32, h as u32],
+        s.condition,
+        &mut rand_pcg::Pcg64Mcg::seed_from_u64(202),
+    );
+    Ok(r.gap)
 }
 
 impl Evaluator {
@@ -176,6 +211,13 @@ impl Evaluator {
             None,
             64,
         )?;
+        let similarity_sigma = if self.calibrate_sigma {
+            let sigma = calibrated_sigma(model, s)?;
+            eprintln!("{name}: σ calibrated to {sigma:.3}");
+            sigma
+        } else {
+            self.similarity_sigma
+        };
         let mut rows = Vec::new();
         for run in 0..self.runs {
             let drive_args = DriveArgs {
@@ -202,7 +244,7 @@ impl Evaluator {
             };
             let config = FilterArgs {
                 particles: self.particles,
-                similarity_sigma: self.similarity_sigma,
+                similarity_sigma,
                 multinomial_every_step: multinomial,
                 seed: run + 1,
             }
@@ -250,6 +292,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         runs: a.runs.max(1),
         particles: a.particles,
         similarity_sigma: a.similarity_sigma,
+        calibrate_sigma: a.calibrate_sigma,
     };
     let main = load_model(&model_or_default(&a.model, "synthetic-small.safetensors"))?;
     println!("{}", output::table_header());

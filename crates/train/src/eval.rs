@@ -26,6 +26,12 @@ pub struct Recall {
     pub r5: f64,
     pub r1pct: f64,
     pub hit: f64,
+    /// RMS over queries of (best candidate's score − the score of the true
+    /// tile at the true pose): how far below the best the truth falls, in
+    /// similarity units — the σ a Gaussian likelihood on (s_max − s) should
+    /// have for this model (`DESIGN.md` §4).
+    #[serde(default)]
+    pub gap: f64,
 }
 
 /// Unit descriptors of every tile of `grid`, row-major [tiles × D].
@@ -67,6 +73,7 @@ pub fn recall(
     let dim = c.descriptor_dim();
     let n = grid.len();
     let (mut r1, mut r5, mut r1pct, mut hit, mut done) = (0, 0, 0, 0, 0);
+    let mut gap2 = 0.0f64;
     let top_pct = ((n as f64) * 0.01).ceil().max(1.0) as usize;
     let (lo, hi) = grid.bounds();
     for _ in 0..queries {
@@ -103,6 +110,16 @@ pub fn recall(
             })
             .collect();
         let ti = grid.index(truth.tile).expect("inside");
+        let at_truth = scorer.similarity(
+            &scorer.tile(&tiles[ti * dim..(ti + 1) * dim]),
+            c.pose.encode(
+                heading as f32,
+                truth.offset.dx as f32,
+                truth.offset.dy as f32,
+            ),
+        );
+        let top = scores.iter().copied().fold(at_truth, f32::max);
+        gap2 += f64::from(top - at_truth).powi(2);
         // Ties count against the query: a model that scores every tile
         // alike ranks the true tile last, not first.
         let rank = scores.iter().filter(|&&s| s >= scores[ti]).count() - 1;
@@ -126,5 +143,6 @@ pub fn recall(
         r5: f(r5),
         r1pct: f(r1pct),
         hit: f(hit),
+        gap: (gap2 / done.max(1) as f64).sqrt(),
     }
 }

@@ -77,6 +77,12 @@ fn a_few_hundred_steps_lift_held_out_recall_above_chance() {
     let after = measure(&trained, &cfg);
     eprintln!("before {before:?}\nafter  {after:?}");
     assert_eq!(after.tiles, 100);
+    // The truth's gap below the best candidate is a similarity difference.
+    assert!(
+        after.gap > 0.0 && after.gap < 2.0,
+        "gap {} outside (0, 2)",
+        after.gap
+    );
     assert!(after.r5 >= 0.15, "recall@5 {:.1}% < 15%", 100.0 * after.r5);
     assert!(
         after.r5 >= before.r5 + 0.08,
