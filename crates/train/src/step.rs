@@ -72,12 +72,13 @@ pub fn scores(
     negatives: Negatives,
     rng: &mut impl Rng,
 ) -> BatchScores {
-    let tile_side = negatives.tile_side;
-    let wrong = negatives.wrong_offset && model.config.pose == rewag_net::PoseEncoding::Full;
-    let m = batch.len() + usize::from(wrong);
     let c = &model.config;
     let b = batch.len();
     let device = &model.device;
+    let tile_side = negatives.tile_side;
+    let wrong = negatives.wrong_offset && c.pose == rewag_net::PoseEncoding::Full;
+    // Negatives per example: the hard one, the b − 1 others, the wrong offset.
+    let m = b + usize::from(wrong);
     let grounds: Vec<_> = batch.iter().map(|e| &e.ground).collect();
     let tiles: Vec<_> = batch
         .iter()
@@ -100,7 +101,7 @@ pub fn scores(
     let [_, ch, h, w] = features.dims();
     let features = features.reshape([b, ch, h * w]);
     let (mut pos, mut semi, mut neg) = (Vec::new(), Vec::new(), Vec::new());
-    let mut valid = Vec::with_capacity(b * b);
+    let mut valid = Vec::with_capacity(b * m);
     for (i, e) in batch.iter().enumerate() {
         // Poses for this ground view: positive, semi-positive, then one per negative.
         let mut u = vec![
