@@ -221,18 +221,58 @@ const ZIGZAG: [usize; 64] = [
     52, 45, 38, 31, 39, 46, 53, 60, 61, 54, 47, 55, 62, 63,
 ];
 
-/// Basis of the 8-coefficient inverse DCT sampled at `n` = 8 or 16 points:
-/// `basis[i * 8 + u] = C(u)/2 · cos((2i + 1)uπ / 2n)`.
-fn idct_basis(n: usize) -> Vec<f32> {
-    let mut b = Vec::with_capacity(n * 8);
-    for i in 0..n {
-        for u in 0..8 {
-            let c = if u == 0 { 0.5f32.sqrt() } else { 1.0 };
+/// Basis of the 8-coefficient inverse DCT sampled at `n` = 8 or 16 points,
+/// frequency-major: `basis[u * 16 + i] = C(u)/2 · cos((2i + 1)uπ / 2n)`.
+fn idct_basis(n: usize) -> [f32; 128] {
+    let mut b = [0f32; 128];
+    for u in 0..8 {
+        let c = if u == 0 { 0.5f32.sqrt() } else { 1.0 };
+        for i in 0..n {
             let arg = (2 * i + 1) as f32 * u as f32 * PI / (2 * n) as f32;
-            b.push(c / 2.0 * arg.cos());
+            b[u * 16 + i] = c / 2.0 * arg.cos();
         }
     }
     b
+}
+
+/// Writes the inverse DCT of `coef` (natural order, `rows_used` rows with
+/// non-zero coefficients) sampled on an `nx` × `ny` grid, level-shifted and
+/// clamped, into `out` (row stride `stride`).
+#[allow(clippy::too_many_arguments)]
+fn idct(
+    coef: &[f32; 64],
+    rows_used: usize,
+    (bx, by): (&[f32; 128], &[f32; 128]),
+    (nx, ny): (usize, usize),
+    out: &mut [f32],
+    stride: usize,
+) {
+    // Horizontal pass: each coefficient row to nx samples, skipping zeros.
+    let mut rows = [[0f32; 16]; 8];
+    for (v, row) in rows.iter_mut().enumerate().take(rows_used) {
+        for u in 0..8 {
+            let c = coef[v * 8 + u];
+            if c != 0.0 {
+                let basis = &bx[u * 16..u * 16 + 16];
+                for (r, b) in row.iter_mut().zip(basis) {
+                    *r += c * b;
+                }
+            }
+        }
+    }
+    // Vertical pass.
+    for j in 0..ny {
+        let mut acc = [128f32; 16];
+        for (v, row) in rows.iter().enumerate().take(rows_used) {
+            let w = by[v * 16 + j];
+            for (a, r) in acc.iter_mut().zip(row) {
+                *a += w * r;
+            }
+        }
+        for (o, a) in out[j * stride..j * stride + nx].iter_mut().zip(&acc) {
+            *o = a.clamp(0.0, 255.0);
+        }
+    }
 }
 
 fn marker_error(what: &str) -> JpegError {
@@ -454,7 +494,6 @@ fn decode_scan(
     };
     let mut pred = vec![0i32; comps.len()];
     let mut coef = [0f32; 64];
-    let mut rows = [0f32; 16 * 8];
     let total = mcus_x * mcus_y;
     for m in 0..total {
         if restart_interval > 0 && m > 0 && m % restart_interval == 0 {
@@ -472,6 +511,7 @@ fn decode_scan(
             for by in 0..v {
                 for bx in 0..h {
                     coef.fill(0.0);
+                    let mut rows_used = 1;
                     let s = bits.symbol(dct)?;
                     if s > 16 {
                         return Err(JpegError::Malformed("DC category over 16".into()));
@@ -494,27 +534,20 @@ fn decode_scan(
                             return Err(JpegError::Malformed("AC run past the block".into()));
                         }
                         coef[ZIGZAG[k]] = bits.signed(size) as f32 * f32::from(q[k]);
+                        rows_used = rows_used.max(ZIGZAG[k] / 8 + 1);
                         k += 1;
                     }
                     // Inverse DCT sampled at (8·sx) × (8·sy) points.
                     let (nx, ny) = (8 * sx, 8 * sy);
-                    let (bxs, bys) = (&bases[sx - 1], &bases[sy - 1]);
-                    for v_ in 0..8 {
-                        for i in 0..nx {
-                            let b = &bxs[i * 8..i * 8 + 8];
-                            rows[v_ * 16 + i] =
-                                (0..8).map(|u| b[u] * coef[v_ * 8 + u]).sum::<f32>();
-                        }
-                    }
                     let (x0, y0) = ((mx * h + bx) * nx, (my * v + by) * ny);
-                    for j in 0..ny {
-                        let b = &bys[j * 8..j * 8 + 8];
-                        let out = &mut planes[ci][(y0 + j) * plane_w + x0..][..nx];
-                        for (i, o) in out.iter_mut().enumerate() {
-                            let f: f32 = (0..8).map(|v_| b[v_] * rows[v_ * 16 + i]).sum();
-                            *o = (f + 128.0).clamp(0.0, 255.0);
-                        }
-                    }
+                    idct(
+                        &coef,
+                        rows_used,
+                        (&bases[sx - 1], &bases[sy - 1]),
+                        (nx, ny),
+                        &mut planes[ci][y0 * plane_w + x0..],
+                        plane_w,
+                    );
                 }
             }
         }
