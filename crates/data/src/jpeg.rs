@@ -365,8 +365,13 @@ pub fn decode(data: &[u8], colour: Colour) -> Result<Image, JpegError> {
                 let height = usize::from(u16::from_be_bytes([seg[1], seg[2]]));
                 let width = usize::from(u16::from_be_bytes([seg[3], seg[4]]));
                 let n = usize::from(seg[5]);
-                if seg.len() < 6 + 3 * n || width == 0 || height == 0 {
+                if seg.len() < 6 + 3 * n {
                     return Err(marker_error("SOF"));
+                }
+                if width == 0 || height == 0 {
+                    return Err(JpegError::Unsupported(format!(
+                        "a {width}×{height} frame (size from a DNL marker)"
+                    )));
                 }
                 if n != 1 && n != 3 {
                     return Err(JpegError::Unsupported(format!("{n} components")));
@@ -394,38 +399,45 @@ pub fn decode(data: &[u8], colour: Colour) -> Result<Image, JpegError> {
                 restart_interval = usize::from(u16::from_be_bytes([b[0], b[1]]));
             }
             0xDA => {
-                let (width, height, mut comps) =
-                    frame.ok_or_else(|| JpegError::Malformed("scan before the frame header".into()))?;
-                let n = usize::from(*seg.first().ok_or_else(|| marker_error("SOS"))?);
-                if n != comps.len() {
-                    return Err(JpegError::Unsupported(
-                        "components in separate scans".into(),
-                    ));
-                }
-                for sel in seg.get(1..1 + 2 * n).ok_or_else(|| marker_error("SOS"))?.chunks_exact(2) {
-                    let c = comps
-                        .iter_mut()
-                        .find(|c| c.id == sel[0])
-                        .ok_or_else(|| JpegError::Malformed(format!("scan names unknown component {}", sel[0])))?;
-                    c.dc = usize::from(sel[1] >> 4);
-                    c.ac = usize::from(sel[1] & 15);
-                    if c.dc > 3 || c.ac > 3 {
-                        return Err(JpegError::Malformed(format!(
-                            "component {} selects Huffman table {}/{}",
-                            c.id, c.dc, c.ac
-                        )));
-                    }
-                }
+                let (width, height, mut comps) = frame
+                    .ok_or_else(|| JpegError::Malformed("scan before the frame header".into()))?;
+                select_tables(seg, &mut comps)?;
                 let tables = Tables {
                     quant: &quant,
                     dc: &dc,
                     ac: &ac,
                 };
-                return decode_scan(&data[pos..], width, height, &comps, &tables, restart_interval, colour);
+                let scan = &data[pos..];
+                return decode_scan(scan, (width, height), &comps, &tables, restart_interval, colour);
             }
-            _ => {} // APPn, COM, DNL-free extras: skipped.
+            _ => {} // APPn, COM and other segments: skipped.
         }
     }
+}
+
+/// Reads a scan header's Huffman table choices into `comps`.
+fn select_tables(seg: &[u8], comps: &mut [Component]) -> Result<(), JpegError> {
+    let n = usize::from(*seg.first().ok_or_else(|| marker_error("SOS"))?);
+    if n != comps.len() {
+        return Err(JpegError::Unsupported(
+            "components in separate scans".into(),
+        ));
+    }
+    let selectors = seg.get(1..1 + 2 * n).ok_or_else(|| marker_error("SOS"))?;
+    for sel in selectors.chunks_exact(2) {
+        let c = comps.iter_mut().find(|c| c.id == sel[0]).ok_or_else(|| {
+            JpegError::Malformed(format!("scan names unknown component {}", sel[0]))
+        })?;
+        c.dc = usize::from(sel[1] >> 4);
+        c.ac = usize::from(sel[1] & 15);
+        if c.dc > 3 || c.ac > 3 {
+            return Err(JpegError::Malformed(format!(
+                "component {} selects Huffman table {}/{}",
+                c.id, c.dc, c.ac
+            )));
+        }
+    }
+    Ok(())
 }
 
 struct Tables<'a> {
@@ -436,8 +448,7 @@ struct Tables<'a> {
 
 fn decode_scan(
     data: &[u8],
-    width: usize,
-    height: usize,
+    (width, height): (usize, usize),
     comps: &[Component],
     tables: &Tables,
     restart_interval: usize,
