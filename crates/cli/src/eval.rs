@@ -156,32 +156,64 @@ struct Evaluator {
     calibrate_sigma: bool,
 }
 
+/// A 2 km organic city none of the models trained on, with the grid of
+/// all its tiles: where retrieval is measured and σ calibrated.
+struct HeldOutCity {
+    city: City,
+    grid: TileGrid,
+}
+
+impl HeldOutCity {
+    fn new(seed: u64) -> Result<Self> {
+        let city = City::new(CityConfig {
+            seed,
+            style: Style::Organic,
+            size: 2000.0,
+            origin: None,
+        })?;
+        let grid = TileGrid::new(*city.area(), TileGrid::DEFAULT_TILE_SIDE)?;
+        Ok(Self { city, grid })
+    }
+
+    /// `model`'s descriptors of every tile.
+    fn tiles(&self, model: &Model) -> Vec<f32> {
+        let px = model.config.sat_size[1] as u32;
+        rewag_train::eval::tile_descriptors(model, &self.city, &self.grid, px, 64)
+    }
+
+    /// Retrieval of `queries` road views at the model's view size.
+    fn recall(
+        &self,
+        model: &Model,
+        tiles: &[f32],
+        queries: usize,
+        (fov, condition): (f64, Condition),
+        seed: u64,
+    ) -> rewag_train::eval::Recall {
+        use rand::SeedableRng;
+        let [h, w] = model.config.ground_size;
+        rewag_train::eval::recall(
+            model,
+            &self.city,
+            &self.grid,
+            tiles,
+            queries,
+            fov,
+            [w as u32, h as u32],
+            condition,
+            &mut rand_pcg::Pcg64Mcg::seed_from_u64(seed),
+        )
+    }
+}
+
 /// A model's measurement noise in similarity units (see
 /// `EvalArgs::calibrate_sigma`), measured on the validation city.
 fn calibrated_sigma(model: &Model, s: &Scenario) -> Result<f64> {
-    use rand::SeedableRng;
-    let city = City::new(CityConfig {
-        seed: 202,
-        style: Style::Organic,
-        size: 2000.0,
-        origin: None,
-    })?;
-    let grid = TileGrid::new(*city.area(), TileGrid::DEFAULT_TILE_SIDE)?;
-    let px = model.config.sat_size[1] as u32;
-    let tiles = rewag_train::eval::tile_descriptors(model, &city, &grid, px, 64);
-    let [h, w] = model.config.ground_size;
-    let r = rewag_train::eval::recall(
-        model,
-        &city,
-        &grid,
-        &tiles,
-        500,
-        s.fov,
-        [w as u32, h as u32],
-        s.condition,
-        &mut rand_pcg::Pcg64Mcg::seed_from_u64(202),
-    );
-    Ok(r.gap)
+    let val = HeldOutCity::new(202)?;
+    let tiles = val.tiles(model);
+    Ok(val
+        .recall(model, &tiles, 500, (s.fov, s.condition), 202)
+        .gap)
 }
 
 impl Evaluator {
@@ -360,14 +392,8 @@ pub fn run(a: EvalArgs) -> Result<()> {
 /// candidate tile is scored at the query's true heading and the best of a
 /// 3×3 grid of in-tile offsets (see `rewag_train::eval`).
 fn retrieval(a: &EvalArgs, main: &Model) -> Result<()> {
-    use rand::SeedableRng;
-    let city = City::new(CityConfig {
-        seed: 303,
-        style: Style::Organic,
-        size: 2000.0,
-        origin: None,
-    })?;
-    let grid = TileGrid::new(*city.area(), TileGrid::DEFAULT_TILE_SIDE)?;
+    let test = HeldOutCity::new(303)?;
+    let grid = &test.grid;
     let mut models = vec![("pose-aware".to_string(), main.clone())];
     // The shipped no-pose model when it is there; the others when asked
     // for (and then they must load).
@@ -391,26 +417,9 @@ fn retrieval(a: &EvalArgs, main: &Model) -> Result<()> {
     println!("| model | condition | recall@1 | recall@5 | recall@1% | hit rate |");
     println!("|---|---|---|---|---|---|");
     for (name, model) in &models {
-        let tiles = rewag_train::eval::tile_descriptors(
-            model,
-            &city,
-            &grid,
-            model.config.sat_size[1] as u32,
-            64,
-        );
+        let tiles = test.tiles(model);
         for condition in [Condition::Sunny, Condition::Overcast] {
-            let [h, w] = model.config.ground_size;
-            let r = rewag_train::eval::recall(
-                model,
-                &city,
-                &grid,
-                &tiles,
-                a.queries,
-                90.0,
-                [w as u32, h as u32],
-                condition,
-                &mut rand_pcg::Pcg64Mcg::seed_from_u64(2024),
-            );
+            let r = test.recall(model, &tiles, a.queries, (90.0, condition), 2024);
             println!(
                 "| {name} | {condition} | {:.1}% | {:.1}% | {:.1}% | {:.1}% |",
                 100.0 * r.r1,
