@@ -75,10 +75,12 @@ pub fn road_position(city: &City, rng: &mut impl Rng) -> Enu {
 }
 
 /// A random road position within `half` metres (each axis) of `centre`,
-/// or anywhere on the city's roads where that square has too little road.
+/// or anywhere on the city's roads where that square has too little road
+/// (or no area: `half` ≤ 0).
 pub fn road_position_near(city: &City, centre: Enu, half: f64, rng: &mut impl Rng) -> Enu {
     let h = city.config().size / 2.0 - 100.0;
-    for _ in 0..256 {
+    let tries = if half > 0.0 { 256 } else { 0 };
+    for _ in 0..tries {
         let p = Enu::new(
             (centre.x + rng.random_range(-half..half)).clamp(-h, h),
             (centre.y + rng.random_range(-half..half)).clamp(-h, h),
