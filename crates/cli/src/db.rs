@@ -47,9 +47,14 @@ pub fn progress_printer(what: &str) -> impl FnMut(Progress) + '_ {
         }
         if last == usize::MAX || pct / 5 != last / 5 || p.done == p.total {
             let rate = (p.done - p.resumed) as f64 / start.elapsed().as_secs_f64().max(1e-9);
-            let eta = (p.total - p.done) as f64 / rate.max(1e-9);
+            // No rate yet on the first line: no ETA rather than a huge one.
+            let eta = if p.done > p.resumed {
+                format!("ETA {:.0} s", (p.total - p.done) as f64 / rate)
+            } else {
+                "ETA –".to_string()
+            };
             eprintln!(
-                "{what}: {:>6}/{} tiles ({pct:>3}%)  {rate:.0} tiles/s  ETA {eta:.0} s",
+                "{what}: {:>6}/{} tiles ({pct:>3}%)  {rate:.0} tiles/s  {eta}",
                 p.done, p.total
             );
             last = pct;
