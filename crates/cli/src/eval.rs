@@ -70,6 +70,10 @@ pub struct EvalArgs {
     /// at the experiment's FOV and condition.
     #[arg(long, conflicts_with = "similarity_sigma")]
     calibrate_sigma: bool,
+    /// With `--calibrate-sigma`: use this multiple of each model's own
+    /// noise as its σ (one rule for every model; 1 = the noise itself).
+    #[arg(long, default_value_t = 1.0, requires = "calibrate_sigma")]
+    sigma_scale: f64,
     /// Ground views for `retrieval`.
     #[arg(long, default_value_t = 2000)]
     queries: usize,
@@ -154,6 +158,7 @@ struct Evaluator {
     particles: usize,
     similarity_sigma: f64,
     calibrate_sigma: bool,
+    sigma_scale: f64,
 }
 
 /// A 2 km organic city none of the models trained on, with the grid of
@@ -244,8 +249,12 @@ impl Evaluator {
             64,
         )?;
         let similarity_sigma = if self.calibrate_sigma {
-            let sigma = calibrated_sigma(model, s)?;
-            eprintln!("{name}: σ calibrated to {sigma:.3}");
+            let noise = calibrated_sigma(model, s)?;
+            let sigma = self.sigma_scale * noise;
+            eprintln!(
+                "{name}: σ = {} × the calibrated noise {noise:.3} = {sigma:.3}",
+                self.sigma_scale
+            );
             sigma
         } else {
             self.similarity_sigma
@@ -319,12 +328,18 @@ fn model_or_default(given: &Option<PathBuf>, name: &str) -> PathBuf {
 }
 
 pub fn run(a: EvalArgs) -> Result<()> {
+    anyhow::ensure!(
+        a.sigma_scale.is_finite() && a.sigma_scale > 0.0,
+        "--sigma-scale must be a positive number, got {}",
+        a.sigma_scale
+    );
     let ev = Evaluator {
         out: a.out.clone(),
         runs: a.runs.max(1),
         particles: a.particles,
         similarity_sigma: a.similarity_sigma,
         calibrate_sigma: a.calibrate_sigma,
+        sigma_scale: a.sigma_scale,
     };
     let main = load_model(&model_or_default(&a.model, "synthetic-small.safetensors"))?;
     println!("{}", output::table_header());
