@@ -50,7 +50,16 @@ pub struct Negatives {
     /// input has the offset: the pairs that teach it to place the camera
     /// within its tile, as the particles of the true tile must be told apart.
     pub wrong_offset: bool,
+    /// Score each tile-level negative (the hard one and the in-batch ones)
+    /// at one offset in each cell of a 3 × 3 grid over the tile and keep the
+    /// best, for models whose pose input has the offset: a wrong tile as the
+    /// particles spread over it would see it at its best, which is what
+    /// locks a filter onto a wrong place. Without it, one random offset.
+    pub best_offset: bool,
 }
+
+/// Cells per axis of the grid [`Negatives::best_offset`] draws offsets from.
+const OFFSET_CELLS: usize = 3;
 
 /// Least distance (tile sides, either axis) of a wrong-offset negative's
 /// offset from the true one.
@@ -76,7 +85,14 @@ pub fn scores(
     let b = batch.len();
     let device = &model.device;
     let tile_side = negatives.tile_side;
-    let wrong = negatives.wrong_offset && c.pose == rewag_net::PoseEncoding::Full;
+    let offset_aware = c.pose == rewag_net::PoseEncoding::Full;
+    let wrong = negatives.wrong_offset && offset_aware;
+    // Offsets at which each tile-level negative is scored (the best kept).
+    let k = if negatives.best_offset && offset_aware {
+        OFFSET_CELLS * OFFSET_CELLS
+    } else {
+        1
+    };
     // Negatives per example: the hard one, the b − 1 others, the wrong offset.
     let m = b + usize::from(wrong);
     let grounds: Vec<_> = batch.iter().map(|e| &e.ground).collect();
@@ -116,11 +132,21 @@ pub fn scores(
                 e.semi_offset[1] as f32,
             ),
         ];
-        u.extend((0..b).map(|_| {
+        // b negatives × k offsets: a random one (k = 1), or one per cell.
+        u.extend((0..b * k).map(|n| {
+            let cell = n % k;
+            let (cx, cy) = (cell % OFFSET_CELLS, cell / OFFSET_CELLS);
+            let at = |c: usize, r: f64| {
+                if k == 1 {
+                    r - 0.5
+                } else {
+                    (c as f64 + r) / OFFSET_CELLS as f64 - 0.5
+                }
+            };
             c.pose.encode(
                 e.heading as f32,
-                rng.random_range(-0.5..0.5),
-                rng.random_range(-0.5..0.5),
+                at(cx, rng.random_range(0.0..1.0)) as f32,
+                at(cy, rng.random_range(0.0..1.0)) as f32,
             )
         }));
         if wrong {
@@ -131,10 +157,15 @@ pub fn scores(
         let g = model
             .net
             .ground_head
-            .forward_shared(f, model.pose_tensor(&u)); // [B+2, D]
-        let targets: Vec<usize> = [i, b + i, 2 * b + i]
+            .forward_shared(f, model.pose_tensor(&u)); // [2 + b·k (+1), D]
+                                                       // Tiles in the order of `u`: each tile-level negative k times.
+        let tile_negatives = [2 * b + i]
             .into_iter()
             .chain((0..b).filter(|&j| j != i))
+            .flat_map(|t| std::iter::repeat_n(t, k));
+        let targets: Vec<usize> = [i, b + i]
+            .into_iter()
+            .chain(tile_negatives)
             .chain(wrong.then_some(i))
             .collect();
         valid.push(1.0f32); // the hard negative never contains the pose
@@ -153,10 +184,16 @@ pub fn scores(
             ),
             device,
         );
-        let s = (g * sat.clone().select(0, idx)).sum_dim(1).reshape([m + 2]);
+        let s = (g * sat.clone().select(0, idx))
+            .sum_dim(1)
+            .reshape([targets.len()]);
         pos.push(s.clone().narrow(0, 0, 1));
         semi.push(s.clone().narrow(0, 1, 1));
-        neg.push(s.narrow(0, 2, m).reshape([1, m]));
+        let mut n = s.clone().narrow(0, 2, b * k).reshape([b, k]).max_dim(1); // [b, 1]
+        if wrong {
+            n = Tensor::cat(vec![n, s.narrow(0, 2 + b * k, 1).reshape([1, 1])], 0);
+        }
+        neg.push(n.reshape([1, m]));
     }
     BatchScores {
         pos: Tensor::cat(pos, 0),

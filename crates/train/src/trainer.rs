@@ -46,6 +46,9 @@ pub struct TrainConfig {
     /// Add each positive tile at a wrong in-tile offset as a negative
     /// (pose-aware models; see `step::Negatives::wrong_offset`).
     pub wrong_offset_negatives: bool,
+    /// Score each negative tile at the best of a 3 × 3 grid of offsets
+    /// (pose-aware models; see `step::Negatives::best_offset`).
+    pub best_offset_negatives: bool,
     pub learning_rate: f64,
     /// Steps per epoch: the unit of validation, checkpoints and mining.
     pub epoch_steps: usize,
@@ -112,6 +115,7 @@ impl Default for TrainConfig {
             batch: 16,
             batch_area: 0.0,
             wrong_offset_negatives: false,
+            best_offset_negatives: false,
             learning_rate: 1e-3,
             epoch_steps: 200,
             triplet_epochs: 30,
@@ -438,6 +442,7 @@ pub fn train(
         let negatives = Negatives {
             tile_side: matches!(source, ExampleSource::Cities(_)).then_some(cfg.pairs.tile_side),
             wrong_offset: cfg.wrong_offset_negatives,
+            best_offset: cfg.best_offset_negatives,
         };
         let l = loss(
             &model,

@@ -87,6 +87,7 @@ fn a_tile_that_contains_the_pose_is_no_negative() {
         let negatives = Negatives {
             tile_side,
             wrong_offset: false,
+            best_offset: false,
         };
         let s = scores(&model, &batch, negatives, &mut rng);
         s.valid
@@ -123,6 +124,7 @@ fn wrong_offset_negatives_only_where_the_pose_has_the_offset() {
     let negatives = Negatives {
         tile_side: Some(cfg.tile_side),
         wrong_offset: true,
+        best_offset: false,
     };
     for (pose, columns) in [
         (PoseEncoding::Full, 4),
@@ -145,6 +147,7 @@ fn offset_margin(model: &Model, batch: &[rewag_train::pairs::Example], seed: u64
     let negatives = Negatives {
         tile_side: Some(60.0),
         wrong_offset: true,
+        best_offset: false,
     };
     let s = scores(model, batch, negatives, &mut Pcg64Mcg::seed_from_u64(seed));
     let [b, m] = s.neg.dims();
@@ -174,6 +177,7 @@ fn wrong_offset_negatives_teach_the_offset_input() {
     let negatives = Negatives {
         tile_side: Some(cfg.tile_side),
         wrong_offset: true,
+        best_offset: false,
     };
     for step in 0..40 {
         let l = loss(
@@ -192,5 +196,82 @@ fn wrong_offset_negatives_teach_the_offset_input() {
     assert!(
         before.abs() < 0.01 && after > 0.05,
         "positive − wrong-offset similarity: {before:.4} → {after:.4}"
+    );
+}
+
+/// Best-offset negatives: each is the best of one offset per cell of a
+/// 3 × 3 grid over the tile, so it lies between the best cell's worst
+/// score and the tile's best score (both found here on a dense grid
+/// through the exact shortcut, independently of `scores`). The shipped
+/// pose-aware model, whose scores do vary with the offset.
+#[test]
+fn best_offset_negatives_take_the_best_cell() {
+    use rewag_net::{preprocess, shortcut::FrameScorer};
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../models/synthetic-small.safetensors");
+    let model = Model::load(&path, None, &Device::flex())
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let city = city();
+    let cfg = PairConfig {
+        tile_px: 64,
+        ground_size: [64, 32],
+        ..PairConfig::default()
+    };
+    let mut rng = Pcg64Mcg::seed_from_u64(8);
+    let batch: Vec<_> = (0..3)
+        .map(|k| example_at(&city, &cfg, Enu::new(300.0 * k as f64, 100.0), &mut rng))
+        .collect();
+    let negatives = Negatives {
+        tile_side: Some(cfg.tile_side),
+        wrong_offset: false,
+        best_offset: true,
+    };
+    let s = scores(&model, &batch, negatives, &mut rng);
+    assert_eq!(s.neg.dims(), [3, 3]);
+    let neg = s.neg.into_data().convert::<f32>().try_to_vec::<f32>().unwrap();
+    let c = &model.config;
+    let n = 30; // dense grid points per axis, 10 per cell
+    let mut meaningful = 0;
+    for (i, e) in batch.iter().enumerate() {
+        let image = preprocess::batch(&[&e.ground], c.ground_size, c.normalization, &model.device);
+        let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image)));
+        // Columns: the hard negative, then the other examples' positives.
+        let tiles = std::iter::once(&e.hard).chain(
+            batch
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .map(|(_, o)| &o.positive),
+        );
+        for (col, tile) in tiles.enumerate() {
+            let t = scorer.tile(&model.tile_descriptors(&[tile]));
+            let (mut best, mut worst) = (f32::MIN, f32::MAX);
+            let mut cell_worst = [f32::MAX; 9];
+            for a in 0..n {
+                for b in 0..n {
+                    let at = |k: usize| (k as f32 + 0.5) / n as f32 - 0.5;
+                    let u = c.pose.encode(e.heading as f32, at(a), at(b));
+                    let v = scorer.similarity(&t, u);
+                    let cell = (a * 3 / n) + 3 * (b * 3 / n);
+                    cell_worst[cell] = cell_worst[cell].min(v);
+                    best = best.max(v);
+                    worst = worst.min(v);
+                }
+            }
+            let floor = cell_worst.iter().cloned().fold(f32::MIN, f32::max);
+            let got = neg[i * 3 + col];
+            assert!(
+                got >= floor - 1e-4 && got <= best + 1e-4,
+                "example {i}, negative {col}: {got} not in [{floor}, {best}]"
+            );
+            // The lower bound says something only where the scores vary.
+            if floor - worst > 1e-3 {
+                meaningful += 1;
+            }
+        }
+    }
+    assert!(
+        meaningful >= 6,
+        "only {meaningful} of 9 pairs vary with the offset"
     );
 }

@@ -53,6 +53,7 @@ fn adam_steps_on_one_batch_lower_both_losses() {
                 Negatives {
                     tile_side: Some(cfg.tile_side),
                     wrong_offset: true,
+                    best_offset: false,
                 },
                 &mut r,
             );
