@@ -342,10 +342,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
         sigma_scale: a.sigma_scale,
     };
     let main = load_model(&model_or_default(&a.model, "synthetic-small.safetensors"))?;
-    println!("{}", output::table_header());
     if a.experiment == Experiment::Retrieval {
         return retrieval(&a, &main);
     }
+    println!("{}", output::table_header());
     match a.experiment {
         Experiment::C1 => {
             ev.run("C-1-like", &Scenario::c1(), &main, false)?;
