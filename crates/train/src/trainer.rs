@@ -50,6 +50,10 @@ pub struct TrainConfig {
     /// (pose-aware models; see `step::Negatives::best_offset`).
     pub best_offset_negatives: bool,
     pub learning_rate: f64,
+    /// With a value, the learning rate falls from `learning_rate` at the
+    /// first step to this at the last along a half cosine; without, it is
+    /// constant.
+    pub final_learning_rate: Option<f64>,
     /// Steps per epoch: the unit of validation, checkpoints and mining.
     pub epoch_steps: usize,
     /// Epochs with the soft-margin triplet loss, then with the trinomial
@@ -117,6 +121,7 @@ impl Default for TrainConfig {
             wrong_offset_negatives: false,
             best_offset_negatives: false,
             learning_rate: 1e-3,
+            final_learning_rate: None,
             epoch_steps: 200,
             triplet_epochs: 30,
             trinomial_epochs: 15,
@@ -135,6 +140,19 @@ impl Default for TrainConfig {
 impl TrainConfig {
     pub fn total_steps(&self) -> usize {
         (self.triplet_epochs + self.trinomial_epochs) * self.epoch_steps
+    }
+
+    /// The learning rate of `step` (0-based; see `final_learning_rate`), a
+    /// function of the step alone so that a resumed run follows it exactly.
+    pub fn learning_rate_at(&self, step: usize) -> f64 {
+        match self.final_learning_rate {
+            None => self.learning_rate,
+            Some(last) => {
+                let span = self.total_steps().saturating_sub(1).max(1) as f64;
+                let t = (step as f64 / span).min(1.0);
+                last + (self.learning_rate - last) * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
+            }
+        }
     }
 
     pub fn checkpoint_dir(&self) -> PathBuf {
@@ -383,6 +401,16 @@ pub fn train(
             "epoch_steps must be ≥ 1 and batch ≥ 2 (in-batch negatives)".into(),
         ));
     }
+    for (field, lr) in [
+        ("learning_rate", Some(cfg.learning_rate)),
+        ("final_learning_rate", cfg.final_learning_rate),
+    ] {
+        if let Some(lr) = lr.filter(|lr| !(lr.is_finite() && *lr > 0.0)) {
+            return Err(TrainError::Config(format!(
+                "{field} must be a positive number, got {lr}"
+            )));
+        }
+    }
     let source = ExampleSource::open(cfg)?;
     let val = City::new(cfg.validation_city).map_err(|e| TrainError::Config(e.to_string()))?;
     let device = Device::flex().autodiff();
@@ -458,7 +486,7 @@ pub fn train(
             .as_slice::<f32>()
             .expect("f32")[0];
         let grads = GradientsParams::from_grads(l.backward(), &model.net);
-        model.net = opt.step(cfg.learning_rate, model.net, grads);
+        model.net = opt.step(cfg.learning_rate_at(step), model.net, grads);
         report(Event::Step {
             step: step + 1,
             total,
@@ -588,5 +616,32 @@ impl Pool {
                 e.hard = self.tiles[j].2.clone();
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TrainConfig;
+
+    #[test]
+    fn cosine_learning_rate_by_hand() {
+        let mut cfg = TrainConfig {
+            learning_rate: 1e-3,
+            epoch_steps: 5,
+            triplet_epochs: 1,
+            trinomial_epochs: 1,
+            ..TrainConfig::default()
+        };
+        // Constant without a final rate.
+        assert_eq!(cfg.learning_rate_at(0), 1e-3);
+        assert_eq!(cfg.learning_rate_at(9), 1e-3);
+        // 10 steps: t = step / 9; lr = 1e-5 + 0.99e-3 · (1 + cos πt) / 2.
+        cfg.final_learning_rate = Some(1e-5);
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+        assert!(close(cfg.learning_rate_at(0), 1e-3));
+        assert!(close(cfg.learning_rate_at(3), 1e-5 + 0.99e-3 * 0.75)); // cos(π/3) = ½
+        assert!(close(cfg.learning_rate_at(6), 1e-5 + 0.99e-3 * 0.25)); // cos(2π/3) = −½
+        assert!(close(cfg.learning_rate_at(9), 1e-5));
+        assert!(close(cfg.learning_rate_at(20), 1e-5));
     }
 }
