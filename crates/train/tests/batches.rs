@@ -7,7 +7,7 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_geo::Enu;
 use rewag_net::{Model, NetConfig};
-use rewag_train::pairs::{example_at, PairConfig};
+use rewag_train::pairs::{example_at, Example, PairConfig};
 use rewag_train::step::{scores, Negatives};
 use rewag_train::trainer::{batch_at, ExampleSource, TrainConfig};
 use rewag_world::{City, CityConfig, Style};
@@ -28,6 +28,14 @@ fn small_pairs() -> PairConfig {
         ground_size: [32, 16],
         ..PairConfig::default()
     }
+}
+
+/// One example at each of `poses`.
+fn examples(city: &City, cfg: &PairConfig, poses: &[Enu], rng: &mut Pcg64Mcg) -> Vec<Example> {
+    poses
+        .iter()
+        .map(|&p| example_at(city, cfg, p, rng))
+        .collect()
 }
 
 /// Largest extent (metres, either axis) of a batch's positions.
@@ -78,10 +86,7 @@ fn a_tile_that_contains_the_pose_is_no_negative() {
         Enu::new(10.0, 0.0),
         Enu::new(400.0, 300.0),
     ];
-    let batch: Vec<_> = poses
-        .iter()
-        .map(|&p| example_at(&city, &cfg, p, &mut rng))
-        .collect();
+    let batch = examples(&city, &cfg, &poses, &mut rng);
     let model = Model::new(NetConfig::tiny(), &Device::flex(), 1).unwrap();
     let mut valid = |tile_side| {
         let negatives = Negatives {
@@ -117,10 +122,7 @@ fn wrong_offset_negatives_only_where_the_pose_has_the_offset() {
         Enu::new(300.0, 0.0),
         Enu::new(0.0, 300.0),
     ];
-    let batch: Vec<_> = poses
-        .iter()
-        .map(|&p| example_at(&city, &cfg, p, &mut rng))
-        .collect();
+    let batch = examples(&city, &cfg, &poses, &mut rng);
     let negatives = Negatives {
         tile_side: Some(cfg.tile_side),
         wrong_offset: true,
@@ -143,7 +145,7 @@ fn wrong_offset_negatives_only_where_the_pose_has_the_offset() {
 }
 
 /// Mean over examples of (positive − wrong-offset negative) similarity.
-fn offset_margin(model: &Model, batch: &[rewag_train::pairs::Example], seed: u64) -> f32 {
+fn offset_margin(model: &Model, batch: &[Example], seed: u64) -> f32 {
     let negatives = Negatives {
         tile_side: Some(60.0),
         wrong_offset: true,
@@ -167,9 +169,8 @@ fn wrong_offset_negatives_teach_the_offset_input() {
     let city = city();
     let cfg = small_pairs();
     let mut rng = Pcg64Mcg::seed_from_u64(6);
-    let batch: Vec<_> = (0..4)
-        .map(|k| example_at(&city, &cfg, Enu::new(250.0 * k as f64, 0.0), &mut rng))
-        .collect();
+    let poses: Vec<_> = (0..4).map(|k| Enu::new(250.0 * k as f64, 0.0)).collect();
+    let batch = examples(&city, &cfg, &poses, &mut rng);
     let device = Device::flex().autodiff();
     let mut model = Model::new(NetConfig::tiny(), &device, 3).unwrap();
     let before = offset_margin(&model, &batch, 1);
@@ -218,9 +219,8 @@ fn best_offset_negatives_take_the_best_cell() {
         ..PairConfig::default()
     };
     let mut rng = Pcg64Mcg::seed_from_u64(8);
-    let batch: Vec<_> = (0..3)
-        .map(|k| example_at(&city, &cfg, Enu::new(300.0 * k as f64, 100.0), &mut rng))
-        .collect();
+    let poses: Vec<_> = (0..3).map(|k| Enu::new(300.0 * k as f64, 100.0)).collect();
+    let batch = examples(&city, &cfg, &poses, &mut rng);
     let negatives = Negatives {
         tile_side: Some(cfg.tile_side),
         wrong_offset: false,
@@ -228,7 +228,12 @@ fn best_offset_negatives_take_the_best_cell() {
     };
     let s = scores(&model, &batch, negatives, &mut rng);
     assert_eq!(s.neg.dims(), [3, 3]);
-    let neg = s.neg.into_data().convert::<f32>().try_to_vec::<f32>().unwrap();
+    let neg = s
+        .neg
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec::<f32>()
+        .unwrap();
     let c = &model.config;
     let n = 30; // dense grid points per axis, 10 per cell
     let mut meaningful = 0;
