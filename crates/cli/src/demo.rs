@@ -119,6 +119,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         particles: a.particles,
         similarity_sigma: a.similarity_sigma,
         multinomial_every_step: false,
+        tempering_ess: None,
         seed: a.seed,
     }
     .config();

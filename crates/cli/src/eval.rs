@@ -74,6 +74,10 @@ pub struct EvalArgs {
     /// noise as its σ (one rule for every model; 1 = the noise itself).
     #[arg(long, default_value_t = 1.0, requires = "calibrate_sigma")]
     sigma_scale: f64,
+    /// Temper frames whose measurement alone would leave an ESS below this
+    /// fraction of the particles (see `localize --tempering-ess`).
+    #[arg(long)]
+    tempering_ess: Option<f64>,
     /// Ground views for `retrieval`.
     #[arg(long, default_value_t = 2000)]
     queries: usize,
@@ -159,6 +163,7 @@ struct Evaluator {
     similarity_sigma: f64,
     calibrate_sigma: bool,
     sigma_scale: f64,
+    tempering_ess: Option<f64>,
 }
 
 /// A 2 km organic city none of the models trained on, with the grid of
@@ -287,6 +292,7 @@ impl Evaluator {
                 particles: self.particles,
                 similarity_sigma,
                 multinomial_every_step: multinomial,
+                tempering_ess: self.tempering_ess,
                 seed: run + 1,
             }
             .config();
@@ -340,6 +346,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         similarity_sigma: a.similarity_sigma,
         calibrate_sigma: a.calibrate_sigma,
         sigma_scale: a.sigma_scale,
+        tempering_ess: a.tempering_ess,
     };
     let main = load_model(&model_or_default(&a.model, "synthetic-small.safetensors"))?;
     if a.experiment == Experiment::Retrieval {

@@ -135,6 +135,11 @@ pub struct FilterArgs {
     /// falls below 98% (the ablation).
     #[arg(long)]
     pub multinomial_every_step: bool,
+    /// Temper a frame whose measurement alone would leave an ESS below
+    /// this fraction of the particles (its likelihood widened until the ESS
+    /// is that fraction); off by default (the paper).
+    #[arg(long)]
+    pub tempering_ess: Option<f64>,
     /// Filter seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -145,6 +150,7 @@ impl FilterArgs {
         let mut filter = FilterConfig {
             particles: self.particles,
             seed: self.seed,
+            tempering_ess: self.tempering_ess,
             ..FilterConfig::default()
         };
         if self.multinomial_every_step {

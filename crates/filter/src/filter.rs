@@ -27,6 +27,14 @@ pub struct FilterConfig {
     /// An ESS below this after an update counts as a collapse (all weight on
     /// about one particle) and triggers recovery.
     pub collapse_ess: f64,
+    /// With a value τ ∈ (0, 1]: a measurement that on its own would leave
+    /// an ESS below τ·N is tempered — its log-likelihoods scaled by the
+    /// λ ∈ (0, 1) that leaves ESS ≈ τ·N, i.e. that frame's likelihood
+    /// widened just enough (for the Gaussian similarity model, σ/√λ). One
+    /// frame then cannot sweep the cloud onto a few hypotheses; a
+    /// measurement model that is too sharp for its noise locks on less.
+    /// `None`: every measurement at full strength (the paper).
+    pub tempering_ess: Option<f64>,
     pub seed: u64,
 }
 
@@ -39,6 +47,7 @@ impl Default for FilterConfig {
             resampling: ResamplePolicy::default(),
             recovery_fraction: 0.1,
             collapse_ess: 1.5,
+            tempering_ess: None,
             seed: 0,
         }
     }
@@ -78,10 +87,49 @@ pub struct Recovery {
 pub struct UpdateReport {
     /// ESS after weighting, before resampling.
     pub ess: f64,
+    /// The factor λ < 1 the log-likelihoods were scaled by when the
+    /// measurement was tempered (`FilterConfig::tempering_ess`).
+    pub tempering: Option<f64>,
     pub resampled: bool,
     /// Particles whose log-likelihood was NaN or +∞ (treated as zero weight).
     pub invalid: usize,
     pub recovery: Option<Recovery>,
+}
+
+/// ESS of the log weights `prior + λ·ll` (normalized into `buf`).
+fn ess_at(lambda: f64, ll: &[f64], prior: &[f64], buf: &mut Vec<f64>) -> f64 {
+    buf.clear();
+    buf.extend(ll.iter().zip(prior).map(|(&l, &w)| {
+        if l == f64::NEG_INFINITY {
+            l
+        } else {
+            lambda * l + w
+        }
+    }));
+    match weights::normalize(buf) {
+        Some(_) => weights::ess(buf),
+        None => 0.0,
+    }
+}
+
+/// The tempering factor λ ∈ (0, 1) that leaves an ESS of about `target`
+/// (bisection on log₂ λ in [−20, 0]; the ESS falls as λ grows), or `None`
+/// when the full measurement already leaves at least `target`.
+fn tempering_factor(ll: &[f64], prior: &[f64], target: f64, buf: &mut Vec<f64>) -> Option<f64> {
+    if ess_at(1.0, ll, prior, buf) >= target {
+        return None;
+    }
+    // Invariant: ESS(2^lo) ≥ target > ESS(2^hi).
+    let (mut lo, mut hi) = (-20.0f64, 0.0f64);
+    for _ in 0..12 {
+        let mid = 0.5 * (lo + hi);
+        if ess_at(mid.exp2(), ll, prior, buf) >= target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(lo.exp2())
 }
 
 /// Reused buffers, so a step allocates nothing once warmed up.
@@ -117,6 +165,14 @@ impl ParticleFilter {
                 field: "recovery_fraction",
                 why: format!("{} is not in [0, 1]", config.recovery_fraction),
             });
+        }
+        if let Some(tau) = config.tempering_ess {
+            if !(tau > 0.0 && tau <= 1.0) {
+                return Err(FilterError::Config {
+                    field: "tempering_ess",
+                    why: format!("{tau} is not in (0, 1]"),
+                });
+            }
         }
         if let Some(beta) = config.resampling.ess_threshold {
             if !(0.0..=1.0).contains(&beta) {
@@ -183,15 +239,27 @@ impl ParticleFilter {
         ll.resize(n, 0.0);
         model.log_likelihoods(&self.particles, ll);
 
-        // New log weights, computed beside the old ones so that a useless
-        // measurement can be thrown away.
         let mut invalid = 0;
-        for (l, &w) in ll.iter_mut().zip(&self.particles.log_weight) {
+        for l in ll.iter_mut() {
             if l.is_nan() || *l == f64::INFINITY {
                 invalid += 1;
                 *l = f64::NEG_INFINITY;
-            } else {
-                *l += w;
+            }
+        }
+        let tempering = self.config.tempering_ess.and_then(|tau| {
+            tempering_factor(
+                ll,
+                &self.particles.log_weight,
+                tau * n as f64,
+                &mut self.scratch.weights,
+            )
+        });
+        // New log weights, computed beside the old ones so that a useless
+        // measurement can be thrown away.
+        let lambda = tempering.unwrap_or(1.0);
+        for (l, &w) in ll.iter_mut().zip(&self.particles.log_weight) {
+            if *l != f64::NEG_INFINITY {
+                *l = lambda * *l + w;
             }
         }
         let mut recovery = None;
@@ -216,6 +284,7 @@ impl ParticleFilter {
         });
         UpdateReport {
             ess,
+            tempering,
             resampled,
             invalid,
             recovery,
