@@ -118,28 +118,58 @@ fn killed_build_db_resumes_to_the_same_database() {
     assert!(log.contains("resuming an interrupted build"), "{log}");
     assert!(std::fs::read(&whole).unwrap() == std::fs::read(&cut).unwrap());
 
+    // A localize run on city 5 from a uniform start, into `out`.
+    let localize = |model: &Path, db: &Path, extra: &[&str], out: &str| {
+        rewag()
+            .args(["localize", "--model", model.to_str().unwrap()])
+            .args([
+                "--db",
+                db.to_str().unwrap(),
+                "--city",
+                "5",
+                "--size-km",
+                "1.5",
+            ])
+            .args(["--uniform", "--frames", "3", "--particles", "5000"])
+            .args(extra)
+            .args(["--out", dir.path().join(out).to_str().unwrap()])
+            .output()
+            .unwrap()
+    };
+
     // A database of one model is refused by another's localize run.
     let other = shipped_model().with_file_name("synthetic-small-nopose.safetensors");
-    let r = rewag()
-        .args([
-            "localize",
-            "--model",
-            other.to_str().unwrap(),
-            "--db",
-            cut.to_str().unwrap(),
-            "--city",
-            "5",
-            "--size-km",
-            "1.5",
-            "--uniform",
-            "--frames",
-            "2",
-            "--out",
-            dir.path().join("run").to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let r = localize(&other, &cut, &[], "run");
     assert!(!r.status.success());
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(err.contains("not by this model"), "{err}");
+
+    // With tempering, the first frame of a uniform start (a sharp
+    // measurement on a wide cloud) is tempered, and track.csv says by how
+    // much; a target outside (0, 1] is refused.
+    let r = localize(
+        &shipped_model(),
+        &whole,
+        &["--tempering-ess", "0.9"],
+        "tempered",
+    );
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let csv = std::fs::read_to_string(dir.path().join("tempered/track.csv")).unwrap();
+    let mut rows = csv.lines().map(|l| l.split(',').collect::<Vec<_>>());
+    let header = rows.next().unwrap();
+    let column = header
+        .iter()
+        .position(|&c| c == "tempering")
+        .expect("a tempering column");
+    let first: f64 = rows.next().unwrap()[column].parse().unwrap();
+    assert!(first > 0.0 && first < 1.0, "tempering factor {first}");
+    let r = localize(
+        &shipped_model(),
+        &whole,
+        &["--tempering-ess", "1.5"],
+        "refused",
+    );
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("tempering_ess"), "{err}");
 }

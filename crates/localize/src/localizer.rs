@@ -78,6 +78,9 @@ pub struct StepRecord {
     pub particle_rmse: Option<f64>,
     pub resampled: bool,
     pub recovery: Option<RecoveryReason>,
+    /// The factor the frame's log-likelihoods were scaled by, when tempered
+    /// (`FilterConfig::tempering_ess`).
+    pub tempering: Option<f64>,
     pub timing: Timing,
 }
 
@@ -167,6 +170,7 @@ impl<'a> Localizer<'a> {
             particle_rmse,
             resampled: report.resampled,
             recovery: report.recovery.map(|r| r.reason),
+            tempering: report.tempering,
             timing: Timing {
                 backbone,
                 shortcut,

@@ -11,15 +11,16 @@ fn opt(v: Option<f64>) -> String {
 }
 
 /// One row per frame: estimate (ENU and lat/lon), spread, ESS, error and
-/// particle RMSE (empty without truth), resampling, recovery and timings.
+/// particle RMSE (empty without truth), resampling, recovery, the tempering
+/// factor (empty when the measurement was not tempered) and timings.
 pub fn csv(steps: &[StepRecord]) -> String {
     let mut s = String::from(
-        "step,time,east,north,lat,lon,spread,ess,error,particle_rmse,resampled,recovery,backbone_ms,shortcut_ms,filter_ms\n",
+        "step,time,east,north,lat,lon,spread,ess,error,particle_rmse,resampled,recovery,tempering,backbone_ms,shortcut_ms,filter_ms\n",
     );
     for r in steps {
         let _ = writeln!(
             s,
-            "{},{:.3},{:.3},{:.3},{:.8},{:.8},{:.3},{:.1},{},{},{},{},{:.3},{:.3},{:.3}",
+            "{},{:.3},{:.3},{:.3},{:.8},{:.8},{:.3},{:.1},{},{},{},{},{},{:.3},{:.3},{:.3}",
             r.index,
             r.time,
             r.estimate.mean.x,
@@ -33,6 +34,7 @@ pub fn csv(steps: &[StepRecord]) -> String {
             u8::from(r.resampled),
             r.recovery
                 .map_or(String::new(), |r| format!("{r:?}").to_lowercase()),
+            r.tempering.map_or(String::new(), |l| format!("{l:.6}")),
             r.timing.backbone.as_secs_f64() * 1e3,
             r.timing.shortcut.as_secs_f64() * 1e3,
             r.timing.filter.as_secs_f64() * 1e3,
