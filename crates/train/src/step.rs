@@ -136,11 +136,12 @@ pub fn scores(
         u.extend((0..b * k).map(|n| {
             let cell = n % k;
             let (cx, cy) = (cell % OFFSET_CELLS, cell / OFFSET_CELLS);
-            let at = |c: usize, r: f64| {
+            // Uniform in the cell (or, with k = 1, in the whole tile).
+            let at = |cell: usize, r: f64| {
                 if k == 1 {
                     r - 0.5
                 } else {
-                    (c as f64 + r) / OFFSET_CELLS as f64 - 0.5
+                    (cell as f64 + r) / OFFSET_CELLS as f64 - 0.5
                 }
             };
             c.pose.encode(
@@ -154,11 +155,12 @@ pub fn scores(
             u.push(c.pose.encode(e.heading as f32, o[0] as f32, o[1] as f32));
         }
         let f = features.clone().narrow(0, i, 1).reshape([ch, h * w]);
+        // [2 + b·k (+1), D]
         let g = model
             .net
             .ground_head
-            .forward_shared(f, model.pose_tensor(&u)); // [2 + b·k (+1), D]
-                                                       // Tiles in the order of `u`: each tile-level negative k times.
+            .forward_shared(f, model.pose_tensor(&u));
+        // Tiles in the order of `u`: each tile-level negative k times.
         let tile_negatives = [2 * b + i]
             .into_iter()
             .chain((0..b).filter(|&j| j != i))
