@@ -96,37 +96,60 @@ pub struct UpdateReport {
     pub recovery: Option<Recovery>,
 }
 
-/// ESS of the log weights `prior + λ·ll` (normalized into `buf`).
-fn ess_at(lambda: f64, ll: &[f64], prior: &[f64], buf: &mut Vec<f64>) -> f64 {
-    buf.clear();
-    buf.extend(ll.iter().zip(prior).map(|(&l, &w)| {
-        if l == f64::NEG_INFINITY {
-            l
-        } else {
-            lambda * l + w
-        }
-    }));
-    match weights::normalize(buf) {
-        Some(_) => weights::ess(buf),
-        None => 0.0,
-    }
+/// ESS of the log weights `prior + λ·ll`.
+fn ess_at(lambda: f64, ll: &[f64], prior: &[f64]) -> f64 {
+    weights::ess_unnormalized(
+        |i| {
+            let l = ll[i];
+            if l == f64::NEG_INFINITY {
+                l
+            } else {
+                lambda * l + prior[i]
+            }
+        },
+        ll.len(),
+    )
 }
 
 /// The tempering factor λ ∈ (0, 1) that leaves an ESS of about `target`
-/// (bisection on log₂ λ in [−20, 0]; the ESS falls as λ grows), or `None`
-/// when the full measurement already leaves at least `target`.
-fn tempering_factor(ll: &[f64], prior: &[f64], target: f64, buf: &mut Vec<f64>) -> Option<f64> {
-    if ess_at(1.0, ll, prior, buf) >= target {
+/// (within 0.5%, or λ within 0.1%), or `None` when the full measurement
+/// already leaves at least `target`. The ESS falls as λ grows; the root of
+/// ln ESS(2ˣ) − ln target is bracketed in x ∈ [−20, 0] and found by regula
+/// falsi with the Illinois rule, a handful of evaluations where bisection
+/// needs a dozen.
+fn tempering_factor(ll: &[f64], prior: &[f64], target: f64) -> Option<f64> {
+    let f = |x: f64| ess_at(x.exp2(), ll, prior).max(f64::MIN_POSITIVE).ln() - target.ln();
+    let (mut lo, mut hi) = (-20.0f64, 0.0f64);
+    let mut f_hi = f(hi);
+    if f_hi >= 0.0 {
         return None;
     }
-    // Invariant: ESS(2^lo) ≥ target > ESS(2^hi).
-    let (mut lo, mut hi) = (-20.0f64, 0.0f64);
-    for _ in 0..12 {
-        let mid = 0.5 * (lo + hi);
-        if ess_at(mid.exp2(), ll, prior, buf) >= target {
-            lo = mid;
+    let mut f_lo = f(lo);
+    if f_lo <= 0.0 {
+        return Some(lo.exp2()); // even 2⁻²⁰ leaves too little: the weakest
+    }
+    // Invariant: f(lo) > 0 > f(hi).
+    let mut side = 0;
+    for _ in 0..40 {
+        let x = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
+        let fx = f(x);
+        if fx.abs() < 0.005 || hi - lo < 0.0015 {
+            return Some(x.exp2());
+        }
+        if fx > 0.0 {
+            lo = x;
+            f_lo = fx;
+            if side == 1 {
+                f_hi *= 0.5;
+            }
+            side = 1;
         } else {
-            hi = mid;
+            hi = x;
+            f_hi = fx;
+            if side == -1 {
+                f_lo *= 0.5;
+            }
+            side = -1;
         }
     }
     Some(lo.exp2())
@@ -246,14 +269,10 @@ impl ParticleFilter {
                 *l = f64::NEG_INFINITY;
             }
         }
-        let tempering = self.config.tempering_ess.and_then(|tau| {
-            tempering_factor(
-                ll,
-                &self.particles.log_weight,
-                tau * n as f64,
-                &mut self.scratch.weights,
-            )
-        });
+        let tempering = self
+            .config
+            .tempering_ess
+            .and_then(|tau| tempering_factor(ll, &self.particles.log_weight, tau * n as f64));
         // New log weights, computed beside the old ones so that a useless
         // measurement can be thrown away.
         let lambda = tempering.unwrap_or(1.0);

@@ -22,6 +22,38 @@ pub(crate) fn block_sum(n: usize, f: impl Fn(std::ops::Range<usize>) -> f64 + Sy
     }
 }
 
+/// Two sums at once, as [`block_sum`]: (Σ f(i).0, Σ f(i).1).
+pub(crate) fn block_sum2(
+    n: usize,
+    f: impl Fn(std::ops::Range<usize>) -> (f64, f64) + Sync,
+) -> (f64, f64) {
+    let blocks = n.div_ceil(BLOCK);
+    let range = |b: usize| b * BLOCK..((b + 1) * BLOCK).min(n);
+    let add = |a: (f64, f64), b: (f64, f64)| (a.0 + b.0, a.1 + b.1);
+    if n < PARALLEL_MIN {
+        (0..blocks).map(|b| f(range(b))).fold((0.0, 0.0), add)
+    } else {
+        let partials: Vec<(f64, f64)> = (0..blocks).into_par_iter().map(|b| f(range(b))).collect();
+        partials.into_iter().fold((0.0, 0.0), add)
+    }
+}
+
+/// ESS 1/Σwᵢ² of the weights ∝ exp(vᵢ), unnormalized log weights, without
+/// writing them: (Σ e^{vᵢ−m})² / Σ e^{2(vᵢ−m)}; 0 when every weight is 0.
+pub fn ess_unnormalized(values: impl Fn(usize) -> f64 + Sync, n: usize) -> f64 {
+    let m = (0..n).map(&values).fold(f64::NEG_INFINITY, f64::max);
+    if m == f64::NEG_INFINITY {
+        return 0.0;
+    }
+    let (s1, s2) = block_sum2(n, |r| {
+        r.fold((0.0, 0.0), |(a, b), i| {
+            let e = (values(i) - m).exp();
+            (a + e, b + e * e)
+        })
+    });
+    s1 * s1 / s2
+}
+
 /// Largest value, ignoring NaN; −∞ for an empty slice.
 pub fn max(values: &[f64]) -> f64 {
     values
