@@ -313,19 +313,34 @@ impl Evaluator {
             );
             rows.push(summary);
         }
-        let n = rows.len().max(1) as f64;
-        let converged: Vec<usize> = rows.iter().filter_map(|r| r.convergence_step).collect();
-        let mean = RunSummary {
-            steps: rows.first().map_or(0, |r| r.steps),
-            final_error: rows.iter().map(|r| r.final_error).sum::<f64>() / n,
-            final_spread: rows.iter().map(|r| r.final_spread).sum::<f64>() / n,
-            average_error: rows.iter().map(|r| r.average_error).sum::<f64>() / n,
-            // The mean convergence time only when every run converged.
-            convergence_step: (converged.len() == rows.len() && !rows.is_empty())
-                .then(|| converged.iter().sum::<usize>() / converged.len()),
-        };
+        let mean = mean_of(&rows);
         println!("{}", output::table_row(&format!("**{name}, mean**"), &mean));
+        // Over many drives some converge and some do not: the mean of
+        // those that did, so that accuracy and robustness read apart.
+        let converged: Vec<RunSummary> = rows
+            .iter()
+            .filter(|r| r.convergence_step.is_some())
+            .copied()
+            .collect();
+        if !converged.is_empty() && converged.len() < rows.len() {
+            let label = format!("{name}, {} of {} converged", converged.len(), rows.len());
+            println!("{}", output::table_row(&label, &mean_of(&converged)));
+        }
         Ok(mean)
+    }
+}
+
+/// Column means of runs; the convergence time only when every run converged.
+fn mean_of(rows: &[RunSummary]) -> RunSummary {
+    let n = rows.len().max(1) as f64;
+    let converged: Vec<usize> = rows.iter().filter_map(|r| r.convergence_step).collect();
+    RunSummary {
+        steps: rows.first().map_or(0, |r| r.steps),
+        final_error: rows.iter().map(|r| r.final_error).sum::<f64>() / n,
+        final_spread: rows.iter().map(|r| r.final_spread).sum::<f64>() / n,
+        average_error: rows.iter().map(|r| r.average_error).sum::<f64>() / n,
+        convergence_step: (converged.len() == rows.len() && !rows.is_empty())
+            .then(|| converged.iter().sum::<usize>() / converged.len()),
     }
 }
 
@@ -452,4 +467,34 @@ fn retrieval(a: &EvalArgs, main: &Model) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::mean_of;
+    use rewag_filter::RunSummary;
+
+    fn run(final_error: f64, convergence_step: Option<usize>) -> RunSummary {
+        RunSummary {
+            steps: 10,
+            final_error,
+            final_spread: 2.0 * final_error,
+            average_error: 3.0 * final_error,
+            convergence_step,
+        }
+    }
+
+    #[test]
+    fn means_and_convergence_only_when_all_converged() {
+        let rows = [run(10.0, Some(4)), run(20.0, Some(8)), run(300.0, None)];
+        let all = mean_of(&rows);
+        assert_eq!(all.final_error, 110.0);
+        assert_eq!(all.final_spread, 220.0);
+        assert_eq!(all.average_error, 330.0);
+        assert_eq!(all.convergence_step, None);
+        let converged = mean_of(&rows[..2]);
+        assert_eq!(converged.final_error, 15.0);
+        assert_eq!(converged.convergence_step, Some(6));
+        assert_eq!(mean_of(&[]).convergence_step, None);
+    }
 }
