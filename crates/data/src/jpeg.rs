@@ -238,7 +238,6 @@ fn idct_basis(n: usize) -> [f32; 128] {
 /// Writes the inverse DCT of `coef` (natural order, `rows_used` rows with
 /// non-zero coefficients) sampled on an `nx` × `ny` grid, level-shifted and
 /// clamped, into `out` (row stride `stride`).
-#[allow(clippy::too_many_arguments)]
 fn idct(
     coef: &[f32; 64],
     rows_used: usize,

@@ -43,7 +43,7 @@ fn bench_step(c: &mut Criterion) {
             ess_threshold: None,
         };
         // These similarities are so spread (σ = 0.1) that tempering to an
-        // ESS of 50% runs its full bisection at every step: its worst case.
+        // ESS of 50% runs its root search at every step: its worst case.
         for (name, policy, tempering) in [
             ("systematic", systematic, None),
             ("multinomial", ResamplePolicy::rewag(), None),

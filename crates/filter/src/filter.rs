@@ -96,19 +96,9 @@ pub struct UpdateReport {
     pub recovery: Option<Recovery>,
 }
 
-/// ESS of the log weights `prior + λ·ll`.
+/// ESS of the log weights `prior + λ·ll` (λ > 0, so −∞ stays −∞).
 fn ess_at(lambda: f64, ll: &[f64], prior: &[f64]) -> f64 {
-    weights::ess_unnormalized(
-        |i| {
-            let l = ll[i];
-            if l == f64::NEG_INFINITY {
-                l
-            } else {
-                lambda * l + prior[i]
-            }
-        },
-        ll.len(),
-    )
+    weights::ess_unnormalized(|i| lambda * ll[i] + prior[i], ll.len())
 }
 
 /// The tempering factor λ ∈ (0, 1) that leaves an ESS of about `target`
@@ -274,12 +264,10 @@ impl ParticleFilter {
             .tempering_ess
             .and_then(|tau| tempering_factor(ll, &self.particles.log_weight, tau * n as f64));
         // New log weights, computed beside the old ones so that a useless
-        // measurement can be thrown away.
+        // measurement can be thrown away (λ > 0: −∞ stays −∞).
         let lambda = tempering.unwrap_or(1.0);
         for (l, &w) in ll.iter_mut().zip(&self.particles.log_weight) {
-            if *l != f64::NEG_INFINITY {
-                *l = lambda * *l + w;
-            }
+            *l = lambda * *l + w;
         }
         let mut recovery = None;
         if weights::normalize(ll).is_some() {

@@ -10,32 +10,28 @@ use rewag_geo::Enu;
 /// Below this many particles the work is done on one thread.
 const PARALLEL_MIN: usize = 65_536;
 
-/// Σ f(i) over 0..n, in fixed blocks, deterministic for any thread count.
-pub(crate) fn block_sum(n: usize, f: impl Fn(std::ops::Range<usize>) -> f64 + Sync) -> f64 {
+/// f over each fixed block of 0..n, combined with `add` in block order
+/// from `zero`: deterministic for any thread count.
+fn block_fold<T: Copy + Send>(
+    n: usize,
+    f: impl Fn(std::ops::Range<usize>) -> T + Sync,
+    zero: T,
+    add: impl Fn(T, T) -> T,
+) -> T {
     let blocks = n.div_ceil(BLOCK);
     let range = |b: usize| b * BLOCK..((b + 1) * BLOCK).min(n);
     if n < PARALLEL_MIN {
-        (0..blocks).map(|b| f(range(b))).sum()
+        (0..blocks).map(|b| f(range(b))).fold(zero, add)
     } else {
-        let partials: Vec<f64> = (0..blocks).into_par_iter().map(|b| f(range(b))).collect();
-        partials.iter().sum()
+        let partials: Vec<T> = (0..blocks).into_par_iter().map(|b| f(range(b))).collect();
+        partials.into_iter().fold(zero, add)
     }
 }
 
-/// Two sums at once, as [`block_sum`]: (Σ f(i).0, Σ f(i).1).
-pub(crate) fn block_sum2(
-    n: usize,
-    f: impl Fn(std::ops::Range<usize>) -> (f64, f64) + Sync,
-) -> (f64, f64) {
-    let blocks = n.div_ceil(BLOCK);
-    let range = |b: usize| b * BLOCK..((b + 1) * BLOCK).min(n);
-    let add = |a: (f64, f64), b: (f64, f64)| (a.0 + b.0, a.1 + b.1);
-    if n < PARALLEL_MIN {
-        (0..blocks).map(|b| f(range(b))).fold((0.0, 0.0), add)
-    } else {
-        let partials: Vec<(f64, f64)> = (0..blocks).into_par_iter().map(|b| f(range(b))).collect();
-        partials.into_iter().fold((0.0, 0.0), add)
-    }
+/// Σ f(i) over 0..n, in fixed blocks (−0.0, the identity of addition,
+/// as the start).
+pub(crate) fn block_sum(n: usize, f: impl Fn(std::ops::Range<usize>) -> f64 + Sync) -> f64 {
+    block_fold(n, f, -0.0, |a, b| a + b)
 }
 
 /// ESS 1/Σwᵢ² of the weights ∝ exp(vᵢ), unnormalized log weights, without
@@ -45,12 +41,17 @@ pub fn ess_unnormalized(values: impl Fn(usize) -> f64 + Sync, n: usize) -> f64 {
     if m == f64::NEG_INFINITY {
         return 0.0;
     }
-    let (s1, s2) = block_sum2(n, |r| {
-        r.fold((0.0, 0.0), |(a, b), i| {
-            let e = (values(i) - m).exp();
-            (a + e, b + e * e)
-        })
-    });
+    let (s1, s2) = block_fold(
+        n,
+        |r| {
+            r.fold((0.0, 0.0), |(a, b), i| {
+                let e = (values(i) - m).exp();
+                (a + e, b + e * e)
+            })
+        },
+        (0.0, 0.0),
+        |a, b| (a.0 + b.0, a.1 + b.1),
+    );
     s1 * s1 / s2
 }
 
