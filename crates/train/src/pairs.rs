@@ -56,7 +56,8 @@ pub struct Example {
     pub hard: RgbImage,
 }
 
-fn on_road(s: Surface) -> bool {
+/// Whether a surface is part of a carriageway (where the vehicle drives).
+pub fn on_road(s: Surface) -> bool {
     matches!(
         s,
         Surface::Asphalt | Surface::LaneWhite | Surface::LaneYellow | Surface::Crosswalk
@@ -92,6 +93,38 @@ pub fn road_position_near(city: &City, centre: Enu, half: f64, rng: &mut impl Rn
     road_position(city, rng)
 }
 
+/// The satellite tile centred at `centre` (sunny, as the database's).
+pub fn tile(city: &City, cfg: &PairConfig, centre: Enu) -> RgbImage {
+    let view = rewag_world::OverheadView {
+        centre,
+        metres_per_pixel: cfg.tile_side / f64::from(cfg.tile_px),
+        width: cfg.tile_px,
+        height: cfg.tile_px,
+    };
+    city.overhead(&view, Condition::Sunny)
+}
+
+/// A tile centred anywhere in a city, road or not: a negative shared by
+/// every example of a batch whose pose it does not contain. The database
+/// holds every tile of the search area, and a model that only ever saw
+/// tiles centred near roads scores the others arbitrarily — in practice
+/// above the true one.
+#[derive(Debug, Clone)]
+pub struct AnywhereTile {
+    pub centre: Enu,
+    pub image: RgbImage,
+}
+
+/// Draws an [`AnywhereTile`] uniformly over the city, away from its edge.
+pub fn anywhere_tile(city: &City, cfg: &PairConfig, rng: &mut impl Rng) -> AnywhereTile {
+    let h = city.config().size / 2.0 - 100.0;
+    let centre = Enu::new(rng.random_range(-h..h), rng.random_range(-h..h));
+    AnywhereTile {
+        centre,
+        image: tile(city, cfg, centre),
+    }
+}
+
 /// Draws one example at a random road position.
 pub fn example(city: &City, cfg: &PairConfig, rng: &mut impl Rng) -> Example {
     let position = road_position(city, rng);
@@ -112,14 +145,11 @@ pub fn example_at(city: &City, cfg: &PairConfig, position: Enu, rng: &mut impl R
     );
     let ground = city.view(&cam, condition);
     let tile_at = |offset: [f64; 2]| {
-        let centre = Enu::new(position.x - offset[0] * t, position.y - offset[1] * t);
-        let view = rewag_world::OverheadView {
-            centre,
-            metres_per_pixel: t / f64::from(cfg.tile_px),
-            width: cfg.tile_px,
-            height: cfg.tile_px,
-        };
-        city.overhead(&view, Condition::Sunny)
+        tile(
+            city,
+            cfg,
+            Enu::new(position.x - offset[0] * t, position.y - offset[1] * t),
+        )
     };
     let positive_offset = [rng.random_range(-0.25..0.25), rng.random_range(-0.25..0.25)];
     let semi_offset = loop {

@@ -1,7 +1,7 @@
 //! One training step on a batch of examples.
 
 use crate::loss::{soft_margin_triplet, Trinomial};
-use crate::pairs::Example;
+use crate::pairs::{AnywhereTile, Example};
 use burn::tensor::{Tensor, TensorData};
 use rand::Rng;
 use rewag_net::{preprocess, Model};
@@ -16,14 +16,16 @@ pub enum Loss {
 /// Similarities of a batch: each ground view against its positive and
 /// semi-positive tile (at their true offsets), and against negatives at a
 /// random offset (as a particle in a wrong tile would see them): its own
-/// hard negative (a nearby tile) and every other example's positive tile;
-/// optionally its own positive tile at a wrong offset ([`Negatives`]).
+/// hard negative (a nearby tile), every other example's positive tile and
+/// the batch's tiles from anywhere in its city; optionally its own positive
+/// tile at a wrong offset ([`Negatives`]).
 pub struct BatchScores {
     pub pos: Tensor<1>,
     pub semi: Tensor<1>,
     pub neg: Tensor<2>,
     /// 1 where `neg` is a true negative; 0 where another example's positive
-    /// tile contains this example's pose (a false negative, left out).
+    /// tile or an anywhere tile contains this example's pose (a false
+    /// negative, left out).
     pub valid: Tensor<2>,
 }
 
@@ -32,9 +34,11 @@ pub struct BatchScores {
 /// no pair is.
 fn contains(other: &Example, e: &Example, tile_side: Option<f64>) -> bool {
     tile_side.is_some_and(|t| {
-        let cx = other.position.x - other.positive_offset[0] * t;
-        let cy = other.position.y - other.positive_offset[1] * t;
-        (e.position.x - cx).abs().max((e.position.y - cy).abs()) < t / 2.0
+        let centre = [
+            other.position.x - other.positive_offset[0] * t,
+            other.position.y - other.positive_offset[1] * t,
+        ];
+        centred_contains(centre, e, Some(t))
     })
 }
 
@@ -75,9 +79,21 @@ fn wrong_offset(truth: [f64; 2], rng: &mut impl Rng) -> [f64; 2] {
     }
 }
 
+/// Whether the tile centred at `centre` contains the pose of `e` (never
+/// without a shared metric frame).
+fn centred_contains(centre: [f64; 2], e: &Example, tile_side: Option<f64>) -> bool {
+    tile_side.is_some_and(|t| {
+        (e.position.x - centre[0])
+            .abs()
+            .max((e.position.y - centre[1]).abs())
+            < t / 2.0
+    })
+}
+
 pub fn scores(
     model: &Model,
     batch: &[Example],
+    anywhere: &[AnywhereTile],
     negatives: Negatives,
     rng: &mut impl Rng,
 ) -> BatchScores {
@@ -93,21 +109,25 @@ pub fn scores(
     } else {
         1
     };
-    // Negatives per example: the hard one, the b − 1 others, the wrong offset.
-    let m = b + usize::from(wrong);
+    // Tile-level negatives per example: the hard one, the b − 1 others and
+    // the anywhere tiles; then the wrong offset.
+    let a = anywhere.len();
+    let tn = b + a;
+    let m = tn + usize::from(wrong);
     let grounds: Vec<_> = batch.iter().map(|e| &e.ground).collect();
     let tiles: Vec<_> = batch
         .iter()
         .map(|e| &e.positive)
         .chain(batch.iter().map(|e| &e.semi))
         .chain(batch.iter().map(|e| &e.hard))
+        .chain(anywhere.iter().map(|t| &t.image))
         .collect();
     let sat = model.satellite(preprocess::batch(
         &tiles,
         c.sat_size,
         c.normalization,
         device,
-    )); // [3B, D]
+    )); // [3B + A, D]
     let features = model.net.ground_backbone.forward(preprocess::batch(
         &grounds,
         c.ground_size,
@@ -132,8 +152,8 @@ pub fn scores(
                 e.semi_offset[1] as f32,
             ),
         ];
-        // b negatives × k offsets: a random one (k = 1), or one per cell.
-        u.extend((0..b * k).map(|n| {
+        // b + a negatives × k offsets: a random one (k = 1), or one per cell.
+        u.extend((0..tn * k).map(|n| {
             let cell = n % k;
             let (cx, cy) = (cell % OFFSET_CELLS, cell / OFFSET_CELLS);
             // Uniform in the cell (or, with k = 1, in the whole tile).
@@ -155,7 +175,7 @@ pub fn scores(
             u.push(c.pose.encode(e.heading as f32, o[0] as f32, o[1] as f32));
         }
         let f = features.clone().narrow(0, i, 1).reshape([ch, h * w]);
-        // [2 + b·k (+1), D]
+        // [2 + (b + a)·k (+1), D]
         let g = model
             .net
             .ground_head
@@ -164,6 +184,7 @@ pub fn scores(
         let tile_negatives = [2 * b + i]
             .into_iter()
             .chain((0..b).filter(|&j| j != i))
+            .chain((0..a).map(|j| 3 * b + j))
             .flat_map(|t| std::iter::repeat_n(t, k));
         let targets: Vec<usize> = [i, b + i]
             .into_iter()
@@ -176,6 +197,13 @@ pub fn scores(
                 .filter(|&j| j != i)
                 .map(|j| f32::from(u8::from(!contains(&batch[j], e, tile_side)))),
         );
+        valid.extend(anywhere.iter().map(|t| {
+            f32::from(u8::from(!centred_contains(
+                [t.centre.x, t.centre.y],
+                e,
+                tile_side,
+            )))
+        }));
         if wrong {
             valid.push(1.0);
         }
@@ -191,9 +219,9 @@ pub fn scores(
             .reshape([targets.len()]);
         pos.push(s.clone().narrow(0, 0, 1));
         semi.push(s.clone().narrow(0, 1, 1));
-        let mut n = s.clone().narrow(0, 2, b * k).reshape([b, k]).max_dim(1); // [b, 1]
+        let mut n = s.clone().narrow(0, 2, tn * k).reshape([tn, k]).max_dim(1); // [b + a, 1]
         if wrong {
-            n = Tensor::cat(vec![n, s.narrow(0, 2 + b * k, 1).reshape([1, 1])], 0);
+            n = Tensor::cat(vec![n, s.narrow(0, 2 + tn * k, 1).reshape([1, 1])], 0);
         }
         neg.push(n.reshape([1, m]));
     }
@@ -209,11 +237,12 @@ pub fn scores(
 pub fn loss(
     model: &Model,
     batch: &[Example],
+    anywhere: &[AnywhereTile],
     which: Loss,
     negatives: Negatives,
     rng: &mut impl Rng,
 ) -> Tensor<1> {
-    let s = scores(model, batch, negatives, rng);
+    let s = scores(model, batch, anywhere, negatives, rng);
     match which {
         Loss::Triplet { alpha } => soft_margin_triplet(s.pos, s.neg, s.valid, alpha),
         Loss::Trinomial(t) => t.loss(s.pos, s.semi, s.neg, s.valid),

@@ -6,7 +6,8 @@ use crate::checkpoint::{self, CheckpointError};
 use crate::eval::{recall, tile_descriptors, Recall};
 use crate::loss::Trinomial;
 use crate::pairs::{
-    example, example_at, road_position, road_position_near, Example, PairConfig, VigorExamples,
+    anywhere_tile, example, example_at, road_position, road_position_near, AnywhereTile, Example,
+    PairConfig, VigorExamples,
 };
 use crate::step::{loss, Loss, Negatives};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -18,7 +19,7 @@ use rayon::prelude::*;
 use rewag_geo::{Enu, SearchArea, TileGrid};
 use rewag_net::shortcut::FrameScorer;
 use rewag_net::{preprocess, GroundFrame, Model, NetConfig};
-use rewag_world::{City, CityConfig, Condition, OverheadView, Style};
+use rewag_world::{City, CityConfig, Condition, Style};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -49,6 +50,10 @@ pub struct TrainConfig {
     /// Score each negative tile at the best of a 3 × 3 grid of offsets
     /// (pose-aware models; see `step::Negatives::best_offset`).
     pub best_offset_negatives: bool,
+    /// Tiles per batch centred anywhere in its city, road or not, each a
+    /// negative for every example (see `pairs::AnywhereTile`); synthetic
+    /// cities only. 0: every negative is centred near a road.
+    pub anywhere_negatives: usize,
     pub learning_rate: f64,
     /// With a value, the learning rate falls from `learning_rate` at the
     /// first step to this at the last along a half cosine; without, it is
@@ -69,6 +74,9 @@ pub struct TrainConfig {
     /// negative is the pool tile it scores highest among those that do not
     /// contain its pose. 0: a random tile one to two sides away instead.
     pub mining_pool: usize,
+    /// Draw the pool's tiles anywhere in the cities (as
+    /// `anywhere_negatives`) instead of centred within half a tile of a road.
+    pub mining_anywhere: bool,
     pub out: PathBuf,
     /// A model file to start from instead of a fresh initialization (fine-
     /// tuning); its architecture must be `net`.
@@ -120,6 +128,7 @@ impl Default for TrainConfig {
             batch_area: 0.0,
             wrong_offset_negatives: false,
             best_offset_negatives: false,
+            anywhere_negatives: 0,
             learning_rate: 1e-3,
             final_learning_rate: None,
             epoch_steps: 200,
@@ -129,6 +138,7 @@ impl Default for TrainConfig {
             trinomial: Trinomial::default(),
             fancy_pca: 0.0,
             mining_pool: 0,
+            mining_anywhere: false,
             out: PathBuf::from("models/model.safetensors"),
             init: None,
             checkpoint: None,
@@ -284,6 +294,7 @@ fn validate(model: &Model, cfg: &TrainConfig, val: &City) -> Recall {
         cfg.pairs.fov_deg,
         cfg.pairs.ground_size,
         Condition::Sunny,
+        crate::eval::ISSUE_OFFSETS,
         &mut rng,
     )
 }
@@ -364,6 +375,22 @@ pub fn batch_at(
         .collect()
 }
 
+/// The anywhere tiles of step `step` (`TrainConfig::anywhere_negatives`),
+/// from the batch's city, each with its own generator as the examples.
+pub fn anywhere_at(cfg: &TrainConfig, source: &ExampleSource, step: usize) -> Vec<AnywhereTile> {
+    let ExampleSource::Cities(cities) = source else {
+        return Vec::new();
+    };
+    let city = &cities[step % cities.len()];
+    (0..cfg.anywhere_negatives)
+        .into_par_iter()
+        .map(|j| {
+            let k = step * cfg.anywhere_negatives + j;
+            anywhere_tile(city, &cfg.pairs, &mut seeded(cfg.seed, 6, k as u64))
+        })
+        .collect()
+}
+
 /// FNV-1a over each example's city, position, heading and tile offsets.
 pub fn batch_digest(batch: &[(usize, Example)]) -> u64 {
     let mut h = 0xcbf2_9ce4_8422_2325u64;
@@ -412,6 +439,11 @@ pub fn train(
         }
     }
     let source = ExampleSource::open(cfg)?;
+    if cfg.anywhere_negatives > 0 && !matches!(source, ExampleSource::Cities(_)) {
+        return Err(TrainError::Config(
+            "anywhere_negatives needs the synthetic cities (VIGOR tiles have no shared metric frame to tell which contain a pose)".into(),
+        ));
+    }
     let val = City::new(cfg.validation_city).map_err(|e| TrainError::Config(e.to_string()))?;
     let device = Device::flex().autodiff();
     let ckpt = cfg.checkpoint_dir();
@@ -460,6 +492,7 @@ pub fn train(
             );
         }
         let batch: Vec<Example> = batch.into_iter().map(|(_, e)| e).collect();
+        let anywhere = anywhere_at(cfg, &source, step);
         let which = if epoch < cfg.triplet_epochs {
             Loss::Triplet {
                 alpha: cfg.triplet_alpha,
@@ -475,6 +508,7 @@ pub fn train(
         let l = loss(
             &model,
             &batch,
+            &anywhere,
             which,
             negatives,
             &mut seeded(cfg.seed, 2, step as u64),
@@ -525,8 +559,9 @@ pub fn train(
     Ok(last)
 }
 
-/// The hard-negative pool of one epoch: tiles centred near roads of the
-/// training cities, with the current model's descriptors.
+/// The hard-negative pool of one epoch: tiles of the training cities
+/// (centred near roads, or anywhere with `mining_anywhere`), with the
+/// current model's descriptors.
 struct Pool {
     tiles: Vec<(usize, Enu, RgbImage)>,
     descriptors: Vec<f32>,
@@ -535,24 +570,25 @@ struct Pool {
 impl Pool {
     fn draw(model: &Model, cities: &[City], cfg: &TrainConfig, epoch: usize) -> Self {
         let t = cfg.pairs.tile_side;
-        let px = cfg.pairs.tile_px;
         let tiles: Vec<(usize, Enu, RgbImage)> = (0..cfg.mining_pool)
             .into_par_iter()
             .map(|k| {
                 let mut rng = seeded(cfg.seed, 4 + epoch as u64, k as u64);
                 let c = k % cities.len();
+                if cfg.mining_anywhere {
+                    let a = anywhere_tile(&cities[c], &cfg.pairs, &mut rng);
+                    return (c, a.centre, a.image);
+                }
                 let p = road_position(&cities[c], &mut rng);
                 let centre = Enu::new(
                     p.x + rng.random_range(-0.5..0.5) * t,
                     p.y + rng.random_range(-0.5..0.5) * t,
                 );
-                let view = OverheadView {
+                (
+                    c,
                     centre,
-                    metres_per_pixel: t / f64::from(px),
-                    width: px,
-                    height: px,
-                };
-                (c, centre, cities[c].overhead(&view, Condition::Sunny))
+                    crate::pairs::tile(&cities[c], &cfg.pairs, centre),
+                )
             })
             .collect();
         let c = &model.config;
@@ -643,5 +679,61 @@ mod tests {
         assert!(close(cfg.learning_rate_at(6), 1e-5 + 0.99e-3 * 0.25)); // cos(2π/3) = −½
         assert!(close(cfg.learning_rate_at(9), 1e-5));
         assert!(close(cfg.learning_rate_at(20), 1e-5));
+    }
+
+    /// For each pool tile: whether road surface lies within `half` metres
+    /// (either axis) of its centre, probed every 2 m (roads are wider).
+    fn pool_near_roads(cfg: &TrainConfig, half: f64) -> Vec<bool> {
+        let cities = super::training_cities(cfg).unwrap();
+        let model = rewag_net::Model::new(
+            rewag_net::NetConfig::tiny(),
+            &burn::tensor::Device::flex(),
+            1,
+        )
+        .unwrap();
+        let pool = super::Pool::draw(&model, &cities, cfg, 0);
+        assert_eq!(pool.tiles.len(), cfg.mining_pool);
+        let steps = (half / 2.0) as i32;
+        pool.tiles
+            .iter()
+            .map(|(c, centre, _)| {
+                (-steps..=steps).any(|i| {
+                    (-steps..=steps).any(|j| {
+                        let p = rewag_geo::Enu::new(
+                            centre.x + 2.0 * f64::from(i),
+                            centre.y + 2.0 * f64::from(j),
+                        );
+                        crate::pairs::on_road(cities[*c].plan().surface(p))
+                    })
+                })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_pool_is_near_roads_unless_drawn_anywhere() {
+        let mut cfg = TrainConfig {
+            mining_pool: 64,
+            pairs: crate::pairs::PairConfig {
+                tile_px: 16,
+                ..Default::default()
+            },
+            city: rewag_world::CityConfig {
+                size: 1200.0,
+                ..TrainConfig::default().city
+            },
+            ..TrainConfig::default()
+        };
+        // Centred within half a tile (30 m) of a road position...
+        let near = pool_near_roads(&cfg, 30.0);
+        assert!(near.iter().all(|&n| n), "{near:?}");
+        // ...or anywhere: some farther from every road than that.
+        cfg.mining_anywhere = true;
+        let far = pool_near_roads(&cfg, 30.0).iter().filter(|&&n| !n).count();
+        eprintln!("{far} of 64 anywhere tiles farther than 30 m from a road");
+        assert!(
+            far >= 3,
+            "only {far} of 64 anywhere tiles farther than 30 m from a road"
+        );
     }
 }

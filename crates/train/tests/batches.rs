@@ -1,20 +1,25 @@
-//! How batches are composed: local batches stay in their square, and an
+//! How batches are composed: local batches stay in their square, an
 //! example whose pose lies in another's positive tile is not that example's
-//! negative.
+//! negative, and the tiles drawn from anywhere in the city are negatives of
+//! every example whose pose they do not contain.
 
 use burn::tensor::Device;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_geo::Enu;
 use rewag_net::{Model, NetConfig};
-use rewag_train::pairs::{example_at, Example, PairConfig};
+use rewag_train::pairs::{example_at, tile, AnywhereTile, Example, PairConfig};
 use rewag_train::step::{scores, Negatives};
-use rewag_train::trainer::{batch_at, ExampleSource, TrainConfig};
+use rewag_train::trainer::{anywhere_at, batch_at, ExampleSource, TrainConfig};
 use rewag_world::{City, CityConfig, Style};
 
 fn city() -> City {
+    city_of(31)
+}
+
+fn city_of(seed: u64) -> City {
     City::new(CityConfig {
-        seed: 31,
+        seed,
         style: Style::Grid,
         size: 1500.0,
         origin: None,
@@ -45,10 +50,12 @@ fn spread(cfg: &TrainConfig, source: &ExampleSource, step: usize) -> f64 {
         .iter()
         .map(|(_, e)| (e.position.x, e.position.y))
         .unzip();
-    let range = |v: &[f64]| {
-        v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
-    };
     range(&xs).max(range(&ys))
+}
+
+/// Largest minus smallest value.
+fn range(v: &[f64]) -> f64 {
+    v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
 }
 
 #[test]
@@ -94,7 +101,7 @@ fn a_tile_that_contains_the_pose_is_no_negative() {
             wrong_offset: false,
             best_offset: false,
         };
-        let s = scores(&model, &batch, negatives, &mut rng);
+        let s = scores(&model, &batch, &[], negatives, &mut rng);
         s.valid
             .into_data()
             .convert::<f32>()
@@ -138,7 +145,7 @@ fn wrong_offset_negatives_only_where_the_pose_has_the_offset() {
             ..NetConfig::tiny()
         };
         let model = Model::new(net, &Device::flex(), 1).unwrap();
-        let s = scores(&model, &batch, negatives, &mut rng);
+        let s = scores(&model, &batch, &[], negatives, &mut rng);
         assert_eq!(s.neg.dims(), [3, columns], "{pose:?}");
         assert_eq!(s.valid.dims(), [3, columns], "{pose:?}");
     }
@@ -151,7 +158,13 @@ fn offset_margin(model: &Model, batch: &[Example], seed: u64) -> f32 {
         wrong_offset: true,
         best_offset: false,
     };
-    let s = scores(model, batch, negatives, &mut Pcg64Mcg::seed_from_u64(seed));
+    let s = scores(
+        model,
+        batch,
+        &[],
+        negatives,
+        &mut Pcg64Mcg::seed_from_u64(seed),
+    );
     let [b, m] = s.neg.dims();
     let pos = s.pos.into_data().convert::<f32>();
     let neg = s.neg.into_data().convert::<f32>();
@@ -184,6 +197,7 @@ fn wrong_offset_negatives_teach_the_offset_input() {
         let l = loss(
             &model,
             &batch,
+            &[],
             Loss::Triplet { alpha: 10.0 },
             negatives,
             &mut Pcg64Mcg::seed_from_u64(step),
@@ -226,7 +240,7 @@ fn best_offset_negatives_take_the_best_cell() {
         wrong_offset: false,
         best_offset: true,
     };
-    let s = scores(&model, &batch, negatives, &mut rng);
+    let s = scores(&model, &batch, &[], negatives, &mut rng);
     assert_eq!(s.neg.dims(), [3, 3]);
     let neg = s
         .neg
@@ -279,4 +293,124 @@ fn best_offset_negatives_take_the_best_cell() {
         meaningful >= 6,
         "only {meaningful} of 9 pairs vary with the offset"
     );
+}
+
+#[test]
+fn anywhere_tiles_come_from_the_whole_city_and_repeat_per_step() {
+    use rewag_world::layout::Surface;
+    let source = ExampleSource::Cities(vec![city(), city_of(32)]);
+    let cfg = TrainConfig {
+        pairs: small_pairs(),
+        anywhere_negatives: 24,
+        ..TrainConfig::default()
+    };
+    let centres = |step| -> Vec<Enu> {
+        anywhere_at(&cfg, &source, step)
+            .iter()
+            .map(|t| t.centre)
+            .collect()
+    };
+    let first = anywhere_at(&cfg, &source, 3);
+    assert_eq!(first.len(), 24);
+    // The same step gives the same tiles (a resumed run sees them again)...
+    assert_eq!(
+        centres(3),
+        first.iter().map(|t| t.centre).collect::<Vec<_>>()
+    );
+    // ...another step other ones.
+    assert_ne!(centres(5), centres(3));
+    // Step 3 is the second city's batch: its tiles are that city's.
+    let ExampleSource::Cities(cities) = &source else {
+        unreachable!()
+    };
+    for t in &first {
+        assert_eq!(t.image, tile(&cities[1], &cfg.pairs, t.centre));
+    }
+    // Centred anywhere: many not on a road, spread over the city.
+    let all: Vec<Enu> = (0..4).flat_map(centres).collect();
+    let road = |p: Enu| {
+        matches!(
+            cities[1].plan().surface(p),
+            Surface::Asphalt | Surface::LaneWhite | Surface::LaneYellow | Surface::Crosswalk
+        )
+    };
+    let off_road = all.iter().filter(|&&p| !road(p)).count();
+    assert!(
+        off_road * 3 > all.len(),
+        "{off_road} of {} centres off the roads",
+        all.len()
+    );
+    let xs: Vec<f64> = all.iter().map(|p| p.x).collect();
+    let range = range(&xs);
+    assert!(range > 800.0, "centres spread over only {range:.0} m");
+}
+
+#[test]
+fn anywhere_tiles_are_negatives_unless_they_contain_the_pose() {
+    use rewag_net::{preprocess, shortcut::FrameScorer, PoseEncoding};
+    let city = city();
+    let cfg = small_pairs();
+    let mut rng = Pcg64Mcg::seed_from_u64(9);
+    let poses = [
+        Enu::new(0.0, 0.0),
+        Enu::new(300.0, 0.0),
+        Enu::new(-200.0, 250.0),
+    ];
+    let batch = examples(&city, &cfg, &poses, &mut rng);
+    // One tile with the third pose in it, one far from every pose.
+    let anywhere: Vec<AnywhereTile> = [Enu::new(-210.0, 262.0), Enu::new(500.0, -500.0)]
+        .into_iter()
+        .map(|centre| AnywhereTile {
+            centre,
+            image: tile(&city, &cfg, centre),
+        })
+        .collect();
+    let net = NetConfig {
+        pose: PoseEncoding::None,
+        ..NetConfig::tiny()
+    };
+    let model = Model::new(net, &Device::flex(), 2).unwrap();
+    let negatives = Negatives {
+        tile_side: Some(cfg.tile_side),
+        wrong_offset: false,
+        best_offset: false,
+    };
+    let s = scores(&model, &batch, &anywhere, negatives, &mut rng);
+    // Columns: the hard negative, the two other examples, the two tiles.
+    assert_eq!(s.neg.dims(), [3, 5]);
+    let valid = s
+        .valid
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec::<f32>()
+        .unwrap();
+    assert_eq!(
+        valid,
+        vec![
+            1.0, 1.0, 1.0, 1.0, 1.0, //
+            1.0, 1.0, 1.0, 1.0, 1.0, //
+            1.0, 1.0, 1.0, 0.0, 1.0,
+        ]
+    );
+    // Each tile's column is the similarity of that view and that tile.
+    let neg = s
+        .neg
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec::<f32>()
+        .unwrap();
+    let c = &model.config;
+    for (i, e) in batch.iter().enumerate() {
+        let image = preprocess::batch(&[&e.ground], c.ground_size, c.normalization, &model.device);
+        let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image)));
+        for (j, t) in anywhere.iter().enumerate() {
+            let coef = scorer.tile(&model.tile_descriptors(&[&t.image]));
+            let want = scorer.similarity(&coef, c.pose.encode(e.heading as f32, 0.0, 0.0));
+            let got = neg[i * 5 + 3 + j];
+            assert!(
+                (got - want).abs() < 1e-4,
+                "view {i}, tile {j}: {got} vs {want}"
+            );
+        }
+    }
 }

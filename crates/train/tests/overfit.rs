@@ -49,6 +49,7 @@ fn adam_steps_on_one_batch_lower_both_losses() {
             let l = loss(
                 &model,
                 &batch,
+                &[],
                 which,
                 Negatives {
                     tile_side: Some(cfg.tile_side),
