@@ -81,6 +81,22 @@ pub struct EvalArgs {
     /// Ground views for `retrieval`.
     #[arg(long, default_value_t = 2000)]
     queries: usize,
+    /// The city `retrieval` measures on (2 km); the default is the held-out
+    /// one. A training city's seed (101–116) tells overfitting from a task
+    /// that is hard everywhere.
+    #[arg(long, default_value_t = 303)]
+    retrieval_seed: u64,
+    /// Layout of the `retrieval` city.
+    #[arg(long, default_value = "organic")]
+    retrieval_style: Style,
+    /// Side of the `retrieval` city, kilometres (the training cities: 3).
+    #[arg(long, default_value_t = 2.0)]
+    retrieval_size_km: f64,
+    /// `retrieval` scores each tile for a pose-aware model at the best of
+    /// an N × N grid of in-tile offsets (cell centres): 3, the issue's
+    /// protocol, or 1, the tile centre only.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..=9))]
+    retrieval_offsets: u16,
 }
 
 /// One experimental setting.
@@ -174,11 +190,11 @@ struct HeldOutCity {
 }
 
 impl HeldOutCity {
-    fn new(seed: u64) -> Result<Self> {
+    fn new(seed: u64, style: Style, size: f64) -> Result<Self> {
         let city = City::new(CityConfig {
             seed,
-            style: Style::Organic,
-            size: 2000.0,
+            style,
+            size,
             origin: None,
         })?;
         let grid = TileGrid::new(*city.area(), TileGrid::DEFAULT_TILE_SIDE)?;
@@ -192,12 +208,13 @@ impl HeldOutCity {
     }
 
     /// Retrieval of `queries` road views at the model's view size.
+    /// `offsets`: the pose-aware offset grid's side (see `rewag_train::eval`).
     fn recall(
         &self,
         model: &Model,
         tiles: &[f32],
         queries: usize,
-        (fov, condition): (f64, Condition),
+        (fov, condition, offsets): (f64, Condition, usize),
         seed: u64,
     ) -> rewag_train::eval::Recall {
         use rand::SeedableRng;
@@ -211,6 +228,7 @@ impl HeldOutCity {
             fov,
             [w as u32, h as u32],
             condition,
+            offsets,
             &mut rand_pcg::Pcg64Mcg::seed_from_u64(seed),
         )
     }
@@ -219,10 +237,16 @@ impl HeldOutCity {
 /// A model's measurement noise in similarity units (see
 /// `EvalArgs::calibrate_sigma`), measured on the validation city.
 fn calibrated_sigma(model: &Model, s: &Scenario) -> Result<f64> {
-    let val = HeldOutCity::new(202)?;
+    let val = HeldOutCity::new(202, Style::Organic, 2000.0)?;
     let tiles = val.tiles(model);
     Ok(val
-        .recall(model, &tiles, 500, (s.fov, s.condition), 202)
+        .recall(
+            model,
+            &tiles,
+            500,
+            (s.fov, s.condition, rewag_train::eval::ISSUE_OFFSETS),
+            202,
+        )
         .gap)
 }
 
@@ -429,7 +453,11 @@ pub fn run(a: EvalArgs) -> Result<()> {
 /// candidate tile is scored at the query's true heading and the best of a
 /// 3×3 grid of in-tile offsets (see `rewag_train::eval`).
 fn retrieval(a: &EvalArgs, main: &Model) -> Result<()> {
-    let test = HeldOutCity::new(303)?;
+    let test = HeldOutCity::new(
+        a.retrieval_seed,
+        a.retrieval_style,
+        a.retrieval_size_km * 1000.0,
+    )?;
     let grid = &test.grid;
     let mut models = vec![("pose-aware".to_string(), main.clone())];
     // The shipped no-pose model when it is there; the others when asked
@@ -446,23 +474,37 @@ fn retrieval(a: &EvalArgs, main: &Model) -> Result<()> {
         }
     }
     println!(
-        "organic city seed 303, 2 km: {} tiles of 60 m (1% = {} tiles), {} views at 90° FOV",
+        "{} city seed {}, {} km: {} tiles of 60 m (1% = {} tiles), {} views at 90° FOV; pose-aware tiles at the best of {n}×{n} offsets",
+        format!("{:?}", a.retrieval_style).to_lowercase(),
+        a.retrieval_seed,
+        a.retrieval_size_km,
         grid.len(),
         (grid.len() as f64 * 0.01).ceil(),
-        a.queries
+        a.queries,
+        n = a.retrieval_offsets
     );
-    println!("| model | condition | recall@1 | recall@5 | recall@1% | hit rate |");
-    println!("|---|---|---|---|---|---|");
+    println!(
+        "| model | condition | recall@1 | recall@5 | recall@1% | hit rate | recall@1%, true tile centred on a road / not |"
+    );
+    println!("|---|---|---|---|---|---|---|");
     for (name, model) in &models {
         let tiles = test.tiles(model);
         for condition in [Condition::Sunny, Condition::Overcast] {
-            let r = test.recall(model, &tiles, a.queries, (90.0, condition), 2024);
+            let r = test.recall(
+                model,
+                &tiles,
+                a.queries,
+                (90.0, condition, usize::from(a.retrieval_offsets)),
+                2024,
+            );
             println!(
-                "| {name} | {condition} | {:.1}% | {:.1}% | {:.1}% | {:.1}% |",
+                "| {name} | {condition} | {:.1}% | {:.1}% | {:.1}% | {:.1}% | {:.1}% / {:.1}% |",
                 100.0 * r.r1,
                 100.0 * r.r5,
                 100.0 * r.r1pct,
-                100.0 * r.hit
+                100.0 * r.hit,
+                100.0 * r.r1pct_road_centred,
+                100.0 * r.r1pct_off_road_centred
             );
         }
     }

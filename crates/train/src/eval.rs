@@ -4,12 +4,13 @@
 //! the city is a candidate. For the pose-aware models a candidate tile is
 //! scored at the query's true heading and the best of a 3×3 grid of in-tile
 //! offsets (δ ∈ {−⅓, 0, ⅓}², as the particles spread in that tile would see
-//! it), through the exact shortcut. The true tile is the one containing the
+//! it), through the exact shortcut; [`recall`] takes another grid too
+//! (1×1: the tile centre only). The true tile is the one containing the
 //! pose; a hit is a top-1 tile that is the true tile or one of its eight
 //! neighbours (which share the view's surroundings, as VIGOR's
 //! semi-positives do).
 
-use crate::pairs::road_position;
+use crate::pairs::{on_road, road_position};
 use image::RgbImage;
 use rand::Rng;
 use rewag_geo::{TileGrid, TileId};
@@ -32,6 +33,14 @@ pub struct Recall {
     /// have for this model (`DESIGN.md` §4).
     #[serde(default)]
     pub gap: f64,
+    /// Recall@1% of the queries whose true tile is centred on a road, and
+    /// of the others (the true tile's centre is within half a tile of the
+    /// road pose either way): a model that saw only road-centred tiles in
+    /// training ranks the two kinds very differently.
+    #[serde(default)]
+    pub r1pct_road_centred: f64,
+    #[serde(default)]
+    pub r1pct_off_road_centred: f64,
 }
 
 /// Unit descriptors of every tile of `grid`, row-major [tiles × D].
@@ -56,7 +65,20 @@ pub fn tile_descriptors(
     out
 }
 
-/// Recall of `queries` random road views (FOV, size, condition given).
+/// The side of the offset grid of the retrieval protocol (3 × 3).
+pub const ISSUE_OFFSETS: usize = 3;
+
+/// The in-tile offsets (one axis) at the centres of `n` equal cells:
+/// n = 1 gives {0}, n = 3 gives {−⅓, 0, ⅓}.
+pub fn cell_centres(n: usize) -> Vec<f32> {
+    let n = n.max(1);
+    (0..n).map(|k| (k as f32 + 0.5) / n as f32 - 0.5).collect()
+}
+
+/// Recall of `queries` random road views (FOV, size, condition given),
+/// pose-aware candidates scored at the best of an `offsets_per_axis`² grid
+/// of cell centres ([`ISSUE_OFFSETS`] for the issue's protocol; 1: the tile
+/// centre only).
 #[allow(clippy::too_many_arguments)]
 pub fn recall(
     model: &Model,
@@ -67,12 +89,15 @@ pub fn recall(
     fov_deg: f64,
     view: [u32; 2],
     condition: Condition,
+    offsets_per_axis: usize,
     rng: &mut impl Rng,
 ) -> Recall {
     let c = &model.config;
     let dim = c.descriptor_dim();
     let n = grid.len();
     let (mut r1, mut r5, mut r1pct, mut hit, mut done) = (0, 0, 0, 0, 0);
+    // [road-centred, off-road-centred] × [queries, recalled at 1%].
+    let mut by_centre = [[0usize; 2]; 2];
     let mut gap2 = 0.0f64;
     let top_pct = ((n as f64) * 0.01).ceil().max(1.0) as usize;
     let (lo, hi) = grid.bounds();
@@ -98,7 +123,7 @@ pub fn recall(
             &model.device,
         ));
         let scorer = FrameScorer::new(model.pose_basis(&frame));
-        let offsets = [-1.0 / 3.0, 0.0, 1.0 / 3.0];
+        let offsets = cell_centres(offsets_per_axis);
         let scores: Vec<f32> = (0..n)
             .map(|t| {
                 let coef = scorer.tile(&tiles[t * dim..(t + 1) * dim]);
@@ -126,6 +151,9 @@ pub fn recall(
         r1 += usize::from(rank < 1);
         r5 += usize::from(rank < 5);
         r1pct += usize::from(rank < top_pct);
+        let kind = usize::from(!on_road(city.plan().surface(grid.centre(truth.tile))));
+        by_centre[kind][0] += 1;
+        by_centre[kind][1] += usize::from(rank < top_pct);
         let best = (0..n)
             .max_by(|&a, &b| scores[a].total_cmp(&scores[b]))
             .expect("tiles");
@@ -144,5 +172,23 @@ pub fn recall(
         r1pct: f(r1pct),
         hit: f(hit),
         gap: (gap2 / done.max(1) as f64).sqrt(),
+        r1pct_road_centred: by_centre[0][1] as f64 / by_centre[0][0].max(1) as f64,
+        r1pct_off_road_centred: by_centre[1][1] as f64 / by_centre[1][0].max(1) as f64,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::cell_centres;
+
+    #[test]
+    fn cell_centres_by_hand() {
+        assert_eq!(cell_centres(1), vec![0.0]);
+        let third = cell_centres(3);
+        assert_eq!(third.len(), 3);
+        for (got, want) in third.iter().zip([-1.0f32 / 3.0, 0.0, 1.0 / 3.0]) {
+            assert!((got - want).abs() < 1e-6, "{third:?}");
+        }
+        assert_eq!(cell_centres(2), vec![-0.25, 0.25]);
     }
 }

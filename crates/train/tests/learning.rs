@@ -29,6 +29,7 @@ fn measure(model: &Model, cfg: &TrainConfig) -> Recall {
         cfg.pairs.fov_deg,
         cfg.pairs.ground_size,
         Condition::Sunny,
+        rewag_train::eval::ISSUE_OFFSETS,
         &mut Pcg64Mcg::seed_from_u64(77),
     )
 }
