@@ -350,8 +350,33 @@ impl Evaluator {
             let label = format!("{name}, {} of {} converged", converged.len(), rows.len());
             println!("{}", output::table_row(&label, &mean_of(&converged)));
         }
+        if rows.len() > 1 {
+            // How far a count of converged drives pins down the rate: 19
+            // and 20 of 20 are not told apart.
+            let (lo, hi) = wilson_interval(converged.len(), rows.len());
+            eprintln!(
+                "{name}: converged on {} of {} drives; 95% interval of the rate {:.0}–{:.0}% (Wilson)",
+                converged.len(),
+                rows.len(),
+                100.0 * lo,
+                100.0 * hi
+            );
+        }
         Ok(mean)
     }
+}
+
+/// The Wilson score interval (95%) of a rate seen as `k` of `n`.
+fn wilson_interval(k: usize, n: usize) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 1.0);
+    }
+    let (z, n) = (1.96f64, n as f64);
+    let p = k as f64 / n;
+    let denom = 1.0 + z * z / n;
+    let centre = (p + z * z / (2.0 * n)) / denom;
+    let half = z / denom * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt();
+    ((centre - half).max(0.0), (centre + half).min(1.0))
 }
 
 /// Column means of runs; the convergence time only when every run converged.
@@ -524,6 +549,22 @@ mod tests {
             average_error: 3.0 * final_error,
             convergence_step,
         }
+    }
+
+    #[test]
+    fn wilson_interval_by_hand() {
+        use super::wilson_interval;
+        // 19 of 20: p 0.95, z² / n 0.19208; centre 1.04604 / 1.19208,
+        // half 1.64418 · √(0.002375 + 0.002401).
+        let (lo, hi) = wilson_interval(19, 20);
+        assert!(
+            (lo - 0.7639).abs() < 1e-3 && (hi - 0.9911).abs() < 1e-3,
+            "{lo} {hi}"
+        );
+        // 20 of 20: the upper end is 1, the lower 0.839.
+        let (lo, hi) = wilson_interval(20, 20);
+        assert!((lo - 0.8389).abs() < 1e-3 && hi == 1.0, "{lo} {hi}");
+        assert_eq!(wilson_interval(0, 0), (0.0, 1.0));
     }
 
     #[test]
