@@ -182,8 +182,9 @@ struct Evaluator {
     tempering_ess: Option<f64>,
 }
 
-/// A 2 km organic city none of the models trained on, with the grid of
-/// all its tiles: where retrieval is measured and σ calibrated.
+/// A city with the grid of all its tiles: where retrieval is measured (by
+/// default a 2 km organic city none of the models trained on) and σ
+/// calibrated (the validation city).
 struct HeldOutCity {
     city: City,
     grid: TileGrid,
@@ -474,9 +475,11 @@ pub fn run(a: EvalArgs) -> Result<()> {
     Ok(())
 }
 
-/// Recall of each model on every tile of a held-out organic city. Each
-/// candidate tile is scored at the query's true heading and the best of a
-/// 3×3 grid of in-tile offsets (see `rewag_train::eval`).
+/// Recall of each model on every tile of a city (the held-out organic one
+/// unless `--retrieval-seed` and friends say otherwise). Each candidate
+/// tile is scored at the query's true heading and, for pose-aware models,
+/// the best of an N × N grid of in-tile offsets (`--retrieval-offsets`,
+/// 3 by default; see `rewag_train::eval`).
 fn retrieval(a: &EvalArgs, main: &Model) -> Result<()> {
     let test = HeldOutCity::new(
         a.retrieval_seed,

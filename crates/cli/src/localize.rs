@@ -274,13 +274,8 @@ fn kitti_frames(dir: &Path, grid: &TileGrid) -> Result<Vec<(PathBuf, FrameInput)
 pub fn city_map(city: &City, grid: &TileGrid, px: u32) -> RgbImage {
     let (min, max) = grid.bounds();
     let side = (max.x - min.x).max(max.y - min.y);
-    let view = rewag_world::OverheadView {
-        centre: Enu::new((min.x + max.x) / 2.0, (min.y + max.y) / 2.0),
-        metres_per_pixel: side / f64::from(px),
-        width: px,
-        height: px,
-    };
-    city.overhead(&view, Condition::Sunny)
+    let centre = Enu::new((min.x + max.x) / 2.0, (min.y + max.y) / 2.0);
+    city.square(centre, side, px, Condition::Sunny)
 }
 
 /// Runs the filter over `count` frames (loaded one at a time by `frame`),

@@ -101,6 +101,7 @@ pub fn recall(
     let mut gap2 = 0.0f64;
     let top_pct = ((n as f64) * 0.01).ceil().max(1.0) as usize;
     let (lo, hi) = grid.bounds();
+    let offsets = cell_centres(offsets_per_axis);
     for _ in 0..queries {
         let p = loop {
             let p = road_position(city, rng);
@@ -123,7 +124,6 @@ pub fn recall(
             &model.device,
         ));
         let scorer = FrameScorer::new(model.pose_basis(&frame));
-        let offsets = cell_centres(offsets_per_axis);
         let scores: Vec<f32> = (0..n)
             .map(|t| {
                 let coef = scorer.tile(&tiles[t * dim..(t + 1) * dim]);

@@ -64,9 +64,15 @@ pub fn on_road(s: Surface) -> bool {
     )
 }
 
+/// Half the side of the square (centred in the city, 100 m in from its
+/// edge) that training positions and tiles are drawn from.
+fn interior_half(city: &City) -> f64 {
+    city.config().size / 2.0 - 100.0
+}
+
 /// A random position on a road of the city, away from its edge.
 pub fn road_position(city: &City, rng: &mut impl Rng) -> Enu {
-    let h = city.config().size / 2.0 - 100.0;
+    let h = interior_half(city);
     loop {
         let p = Enu::new(rng.random_range(-h..h), rng.random_range(-h..h));
         if on_road(city.plan().surface(p)) {
@@ -79,7 +85,7 @@ pub fn road_position(city: &City, rng: &mut impl Rng) -> Enu {
 /// or anywhere on the city's roads where that square has too little road
 /// (or no area: `half` ≤ 0).
 pub fn road_position_near(city: &City, centre: Enu, half: f64, rng: &mut impl Rng) -> Enu {
-    let h = city.config().size / 2.0 - 100.0;
+    let h = interior_half(city);
     let tries = if half > 0.0 { 256 } else { 0 };
     for _ in 0..tries {
         let p = Enu::new(
@@ -95,13 +101,7 @@ pub fn road_position_near(city: &City, centre: Enu, half: f64, rng: &mut impl Rn
 
 /// The satellite tile centred at `centre` (sunny, as the database's).
 pub fn tile(city: &City, cfg: &PairConfig, centre: Enu) -> RgbImage {
-    let view = rewag_world::OverheadView {
-        centre,
-        metres_per_pixel: cfg.tile_side / f64::from(cfg.tile_px),
-        width: cfg.tile_px,
-        height: cfg.tile_px,
-    };
-    city.overhead(&view, Condition::Sunny)
+    city.square(centre, cfg.tile_side, cfg.tile_px, Condition::Sunny)
 }
 
 /// A tile centred anywhere in a city, road or not: a negative shared by
@@ -117,7 +117,7 @@ pub struct AnywhereTile {
 
 /// Draws an [`AnywhereTile`] uniformly over the city, away from its edge.
 pub fn anywhere_tile(city: &City, cfg: &PairConfig, rng: &mut impl Rng) -> AnywhereTile {
-    let h = city.config().size / 2.0 - 100.0;
+    let h = interior_half(city);
     let centre = Enu::new(rng.random_range(-h..h), rng.random_range(-h..h));
     AnywhereTile {
         centre,

@@ -4,6 +4,7 @@ use crate::loss::{soft_margin_triplet, Trinomial};
 use crate::pairs::{AnywhereTile, Example};
 use burn::tensor::{Tensor, TensorData};
 use rand::Rng;
+use rewag_geo::Enu;
 use rewag_net::{preprocess, Model};
 
 /// Which loss a step uses (the paper: triplet first, then trinomial).
@@ -34,10 +35,10 @@ pub struct BatchScores {
 /// no pair is.
 fn contains(other: &Example, e: &Example, tile_side: Option<f64>) -> bool {
     tile_side.is_some_and(|t| {
-        let centre = [
+        let centre = Enu::new(
             other.position.x - other.positive_offset[0] * t,
             other.position.y - other.positive_offset[1] * t,
-        ];
+        );
         centred_contains(centre, e, Some(t))
     })
 }
@@ -81,11 +82,11 @@ fn wrong_offset(truth: [f64; 2], rng: &mut impl Rng) -> [f64; 2] {
 
 /// Whether the tile centred at `centre` contains the pose of `e` (never
 /// without a shared metric frame).
-fn centred_contains(centre: [f64; 2], e: &Example, tile_side: Option<f64>) -> bool {
+fn centred_contains(centre: Enu, e: &Example, tile_side: Option<f64>) -> bool {
     tile_side.is_some_and(|t| {
-        (e.position.x - centre[0])
+        (e.position.x - centre.x)
             .abs()
-            .max((e.position.y - centre[1]).abs())
+            .max((e.position.y - centre.y).abs())
             < t / 2.0
     })
 }
@@ -197,13 +198,11 @@ pub fn scores(
                 .filter(|&j| j != i)
                 .map(|j| f32::from(u8::from(!contains(&batch[j], e, tile_side)))),
         );
-        valid.extend(anywhere.iter().map(|t| {
-            f32::from(u8::from(!centred_contains(
-                [t.centre.x, t.centre.y],
-                e,
-                tile_side,
-            )))
-        }));
+        valid.extend(
+            anywhere
+                .iter()
+                .map(|t| f32::from(u8::from(!centred_contains(t.centre, e, tile_side)))),
+        );
         if wrong {
             valid.push(1.0);
         }

@@ -6,8 +6,8 @@ use crate::checkpoint::{self, CheckpointError};
 use crate::eval::{recall, tile_descriptors, Recall};
 use crate::loss::Trinomial;
 use crate::pairs::{
-    anywhere_tile, example, example_at, road_position, road_position_near, AnywhereTile, Example,
-    PairConfig, VigorExamples,
+    anywhere_tile, example, example_at, road_position, road_position_near, tile, AnywhereTile,
+    Example, PairConfig, VigorExamples,
 };
 use crate::step::{loss, Loss, Negatives};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -584,11 +584,7 @@ impl Pool {
                     p.x + rng.random_range(-0.5..0.5) * t,
                     p.y + rng.random_range(-0.5..0.5) * t,
                 );
-                (
-                    c,
-                    centre,
-                    crate::pairs::tile(&cities[c], &cfg.pairs, centre),
-                )
+                (c, centre, tile(&cities[c], &cfg.pairs, centre))
             })
             .collect();
         let c = &model.config;

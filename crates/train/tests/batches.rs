@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_geo::Enu;
 use rewag_net::{Model, NetConfig};
-use rewag_train::pairs::{example_at, tile, AnywhereTile, Example, PairConfig};
+use rewag_train::pairs::{example_at, on_road, tile, AnywhereTile, Example, PairConfig};
 use rewag_train::step::{scores, Negatives};
 use rewag_train::trainer::{anywhere_at, batch_at, ExampleSource, TrainConfig};
 use rewag_world::{City, CityConfig, Style};
@@ -297,7 +297,6 @@ fn best_offset_negatives_take_the_best_cell() {
 
 #[test]
 fn anywhere_tiles_come_from_the_whole_city_and_repeat_per_step() {
-    use rewag_world::layout::Surface;
     let source = ExampleSource::Cities(vec![city(), city_of(32)]);
     let cfg = TrainConfig {
         pairs: small_pairs(),
@@ -328,12 +327,7 @@ fn anywhere_tiles_come_from_the_whole_city_and_repeat_per_step() {
     }
     // Centred anywhere: many not on a road, spread over the city.
     let all: Vec<Enu> = (0..4).flat_map(centres).collect();
-    let road = |p: Enu| {
-        matches!(
-            cities[1].plan().surface(p),
-            Surface::Asphalt | Surface::LaneWhite | Surface::LaneYellow | Surface::Crosswalk
-        )
-    };
+    let road = |p: Enu| on_road(cities[1].plan().surface(p));
     let off_road = all.iter().filter(|&&p| !road(p)).count();
     assert!(
         off_road * 3 > all.len(),

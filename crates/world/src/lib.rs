@@ -155,9 +155,15 @@ impl City {
 
     /// The overhead image of one tile of a grid, `px` pixels square.
     pub fn tile(&self, grid: &TileGrid, tile: TileId, px: u32, condition: Condition) -> RgbImage {
+        self.square(grid.centre(tile), grid.tile_side(), px, condition)
+    }
+
+    /// The overhead image of the square of `side` metres centred at
+    /// `centre`, `px` pixels square: a tile anywhere, on a grid or not.
+    pub fn square(&self, centre: Enu, side: f64, px: u32, condition: Condition) -> RgbImage {
         let view = OverheadView {
-            centre: grid.centre(tile),
-            metres_per_pixel: grid.tile_side() / f64::from(px),
+            centre,
+            metres_per_pixel: side / f64::from(px),
             width: px,
             height: px,
         };
