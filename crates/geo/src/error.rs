@@ -24,4 +24,6 @@ pub enum GeoError {
     },
     #[error("a grid of {cols} × {rows} tiles is too large (at most {max} tiles)")]
     GridTooLarge { cols: u64, rows: u64, max: u64 },
+    #[error("tile stride {stride} m exceeds the tile side {side} m: the tiles would leave gaps")]
+    Stride { stride: f64, side: f64 },
 }

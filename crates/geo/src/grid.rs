@@ -1,10 +1,16 @@
 //! The search area and its tile grid (`DESIGN.md` §2).
 //!
-//! Tiles are square, axis-aligned in ENU and do not overlap. Columns count
-//! east from the area's west edge and rows count south from its north edge,
-//! as in a north-up satellite image, so tile (0, 0) is the north-west one.
-//! A tile owns its west and north edges: `x ∈ [west, east)`,
-//! `y ∈ (south, north]`, so every point of the grid lies in exactly one tile.
+//! Tiles are square and axis-aligned in ENU. Columns count east from the
+//! area's west edge and rows count south from its north edge, as in a
+//! north-up satellite image, so tile (0, 0) is the north-west one.
+//!
+//! The grid's *cells* partition the area: a cell owns its west and north
+//! edges, `x ∈ [west, east)`, `y ∈ (south, north]`, so every point lies in
+//! exactly one cell, and a tile is the square of side T centred on its
+//! cell. By default the cell pitch (the *stride*) equals T and tiles do not
+//! overlap, as in the paper. With a stride of T/2 neighbouring tiles
+//! overlap by half and every point lies within T/4 of its tile's centre —
+//! the offsets a network's positives were trained on (`DESIGN.md` §5).
 
 use crate::{Enu, GeoError, LatLon, LocalFrame};
 use serde::{Deserialize, Serialize};
@@ -132,7 +138,8 @@ pub struct TileId {
     pub row: u32,
 }
 
-/// Normalized in-tile offset δ = (p − centre)/T, each component in [−½, ½];
+/// Normalized in-tile offset δ = (p − centre)/T, each component in [−½, ½]
+/// (within ±stride/2T of the centre for a point located in its own cell);
 /// `dx` points east and `dy` north.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Offset {
@@ -150,12 +157,16 @@ pub struct TileLocation {
 /// The square tiles covering a search area.
 ///
 /// The grid starts at the area's north-west corner and has as many whole
-/// tiles as are needed to cover it, so it may reach up to one tile past the
+/// cells as are needed to cover it, so it may reach up to one cell past the
 /// area's east and south edges; [`TileGrid::contains`] is the grid's extent.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TileGrid {
     area: SearchArea,
     tile_side: f64,
+    /// Cell pitch when it differs from the tile side (absent in files
+    /// written before strides existed, and for non-overlapping grids).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    stride: Option<f64>,
     cols: u32,
     rows: u32,
 }
@@ -167,8 +178,20 @@ impl TileGrid {
     /// The paper's tile side, metres.
     pub const DEFAULT_TILE_SIDE: f64 = 60.0;
 
+    /// Non-overlapping tiles of side `tile_side` (the paper's database).
     pub fn new(area: SearchArea, tile_side: f64) -> Result<Self, GeoError> {
-        let t = positive("tile side", tile_side)?;
+        Self::with_stride(area, tile_side, tile_side)
+    }
+
+    /// Tiles of side `tile_side` centred every `stride` metres; a stride
+    /// below the side makes them overlap. The stride may not exceed the
+    /// side (the tiles would leave gaps).
+    pub fn with_stride(area: SearchArea, tile_side: f64, stride: f64) -> Result<Self, GeoError> {
+        let side = positive("tile side", tile_side)?;
+        let t = positive("tile stride", stride)?;
+        if t > side {
+            return Err(GeoError::Stride { stride, side });
+        }
         // A hair of tolerance so that 1200 m / 60 m is 20 tiles, not 21.
         let count = |len: f64| ((len / t) - 1e-9).ceil().max(1.0) as u64;
         let (cols, rows) = (count(area.width), count(area.height));
@@ -181,7 +204,8 @@ impl TileGrid {
         }
         Ok(Self {
             area,
-            tile_side: t,
+            tile_side: side,
+            stride: (t != side).then_some(t),
             cols: cols as u32,
             rows: rows as u32,
         })
@@ -193,8 +217,13 @@ impl TileGrid {
     pub fn frame(&self) -> &LocalFrame {
         self.area.frame()
     }
+    /// The side of each tile's footprint, metres.
     pub fn tile_side(&self) -> f64 {
         self.tile_side
+    }
+    /// The distance between neighbouring tile centres (the cell side), metres.
+    pub fn stride(&self) -> f64 {
+        self.stride.unwrap_or(self.tile_side)
     }
     pub fn cols(&self) -> u32 {
         self.cols
@@ -214,26 +243,28 @@ impl TileGrid {
         Enu::new(self.area.min.x, self.area.max().y)
     }
 
-    /// South-west and north-east corners of the whole grid.
+    /// South-west and north-east corners of the whole grid (its cells).
     pub fn bounds(&self) -> (Enu, Enu) {
         let nw = self.north_west();
-        let t = self.tile_side;
+        let t = self.stride();
         (
             Enu::new(nw.x, nw.y - f64::from(self.rows) * t),
             Enu::new(nw.x + f64::from(self.cols) * t, nw.y),
         )
     }
 
-    /// Whether `p` lies in some tile of the grid.
+    /// Whether `p` lies in some cell of the grid.
     pub fn contains(&self, p: Enu) -> bool {
         self.tile_of(p).is_some()
     }
 
-    /// The tile containing `p`, or `None` outside the grid.
+    /// The tile whose cell contains `p` (the tile whose centre is nearest),
+    /// or `None` outside the grid.
     pub fn tile_of(&self, p: Enu) -> Option<TileId> {
         let nw = self.north_west();
-        let c = ((p.x - nw.x) / self.tile_side).floor();
-        let r = ((nw.y - p.y) / self.tile_side).floor();
+        let t = self.stride();
+        let c = ((p.x - nw.x) / t).floor();
+        let r = ((nw.y - p.y) / t).floor();
         // Written so that NaN coordinates are rejected.
         if c >= 0.0 && r >= 0.0 && c < f64::from(self.cols) && r < f64::from(self.rows) {
             Some(TileId {
@@ -260,7 +291,7 @@ impl TileGrid {
     /// Centre of a tile in ENU (the tile need not be inside the grid).
     pub fn centre(&self, tile: TileId) -> Enu {
         let nw = self.north_west();
-        let t = self.tile_side;
+        let t = self.stride();
         Enu::new(
             nw.x + (f64::from(tile.col) + 0.5) * t,
             nw.y - (f64::from(tile.row) + 0.5) * t,
@@ -350,6 +381,46 @@ mod tests {
     }
 
     #[test]
+    fn half_stride_tiles_overlap_and_keep_offsets_within_a_quarter() {
+        let g = {
+            let origin = LatLon::new(42.36, -71.06).unwrap();
+            let area = SearchArea::around(origin, 600.0, 300.0).unwrap();
+            TileGrid::with_stride(area, 60.0, 30.0).unwrap()
+        };
+        assert_eq!(
+            (g.cols(), g.rows(), g.stride(), g.tile_side()),
+            (20, 10, 30.0, 60.0)
+        );
+        // Tile (0, 0) is centred 15 m in from the north-west corner and
+        // reaches 15 m past it; its neighbour east is 30 m on.
+        assert_eq!(g.centre(TileId { col: 0, row: 0 }), Enu::new(-285.0, 135.0));
+        assert_eq!(g.centre(TileId { col: 1, row: 0 }), Enu::new(-255.0, 135.0));
+        // A point 29 m east of the corner: cell 0, δ = 14/60 east.
+        let loc = g.locate(Enu::new(-271.0, 150.0)).unwrap();
+        assert_eq!(loc.tile, TileId { col: 0, row: 0 });
+        assert!((loc.offset.dx - 14.0 / 60.0).abs() < 1e-12);
+        assert!((loc.offset.dy - 0.25).abs() < 1e-12);
+        // The grid's extent is its cells'.
+        assert_eq!(
+            g.bounds(),
+            (Enu::new(-300.0, -150.0), Enu::new(300.0, 150.0))
+        );
+        // A stride of the side is the plain grid, serialized as before.
+        let a = *g.area();
+        let plain = TileGrid::with_stride(a, 60.0, 60.0).unwrap();
+        assert_eq!(plain, TileGrid::new(a, 60.0).unwrap());
+        let text = serde_json::to_string(&plain).unwrap();
+        assert!(!text.contains("stride"), "{text}");
+        let back: TileGrid = serde_json::from_str(&serde_json::to_string(&g).unwrap()).unwrap();
+        assert_eq!(back, g);
+        // Gaps are refused.
+        assert!(matches!(
+            TileGrid::with_stride(a, 60.0, 61.0),
+            Err(GeoError::Stride { .. })
+        ));
+    }
+
+    #[test]
     fn neighbours_stay_in_the_grid() {
         let g = grid(180.0, 180.0, 60.0);
         let corner: Vec<_> = g.neighbours(TileId { col: 0, row: 0 }).collect();
@@ -407,10 +478,13 @@ mod tests {
             10.0..20_000.0f64,
             10.0..20_000.0f64,
             5.0..500.0f64,
+            prop_oneof![Just(1.0), Just(0.5), 0.3..1.0f64],
         )
-            .prop_filter_map("grid too large", |(lat, lon, w, h, t)| {
+            .prop_filter_map("grid too large", |(lat, lon, w, h, t, stride)| {
                 let area = SearchArea::around(LatLon::new(lat, lon).ok()?, w, h).ok()?;
-                TileGrid::new(area, t).ok().filter(|g| g.len() < 10_000_000)
+                TileGrid::with_stride(area, t, stride * t)
+                    .ok()
+                    .filter(|g| g.len() < 10_000_000)
             })
     }
 
@@ -422,8 +496,10 @@ mod tests {
             let loc = g.locate(p);
             prop_assert!(loc.is_some(), "{p:?} in {lo:?}..{hi:?}");
             let loc = loc.unwrap();
-            prop_assert!((-0.5..=0.5).contains(&loc.offset.dx));
-            prop_assert!((-0.5..=0.5).contains(&loc.offset.dy));
+            // Within half a stride of the centre: ½ for the plain grid.
+            let reach = 0.5 * g.stride() / g.tile_side() + 1e-9;
+            prop_assert!(loc.offset.dx.abs() <= reach, "{loc:?}");
+            prop_assert!(loc.offset.dy.abs() <= reach, "{loc:?}");
             let back = g.position(loc.tile, loc.offset);
             prop_assert!(back.distance(p) <= 1e-9 * g.tile_side().max(hi.x.abs().max(hi.y.abs())));
             // The tile's index names the same tile.
@@ -435,8 +511,8 @@ mod tests {
         fn tiles_partition_the_grid(g in arb_grid(), u in 0.0..1.0f64, v in 0.0..1.0f64) {
             let (lo, hi) = g.bounds();
             let p = Enu::new(lo.x + u * (hi.x - lo.x), hi.y - v * (hi.y - lo.y));
-            let t = g.tile_side();
-            // Exactly one tile's half-open square holds p.
+            let t = g.stride();
+            // Exactly one cell's half-open square holds p.
             let owners = [-1i64, 0, 1].iter().flat_map(|dr| [-1i64, 0, 1].map(|dc| (dc, *dr)))
                 .filter_map(|(dc, dr)| {
                     let own = g.tile_of(p)?;
