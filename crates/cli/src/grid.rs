@@ -25,6 +25,12 @@ pub struct AreaArgs {
     /// Tile side in metres (the paper: ~60 m).
     #[arg(long, default_value_t = TileGrid::DEFAULT_TILE_SIDE)]
     tile_side: f64,
+    /// Distance between tile centres in metres (default: the tile side, no
+    /// overlap). Half the side makes neighbouring tiles overlap by half, so
+    /// every point is within a quarter tile of its tile's centre, at four
+    /// times the tiles.
+    #[arg(long, value_name = "METRES")]
+    tile_stride: Option<f64>,
 }
 
 pub fn numbers<const N: usize>(flag: &str, text: &str) -> Result<[f64; N]> {
@@ -50,6 +56,9 @@ impl AreaArgs {
     pub fn tile_side(&self) -> f64 {
         self.tile_side
     }
+    pub fn tile_stride(&self) -> f64 {
+        self.tile_stride.unwrap_or(self.tile_side)
+    }
 
     /// Whether an area was given at all.
     pub fn given(&self) -> bool {
@@ -70,7 +79,8 @@ impl AreaArgs {
                 bail!("give the search area with --origin LAT,LON [--extent W,H] or --bbox S,W,N,E")
             }
         };
-        TileGrid::new(area, self.tile_side).context("--tile-side")
+        TileGrid::with_stride(area, self.tile_side, self.tile_stride())
+            .context("--tile-side / --tile-stride")
     }
 }
 
@@ -90,6 +100,9 @@ pub fn run(args: GridArgs) -> Result<()> {
     let corner = |p: Enu| f.to_latlon(p);
     println!("origin      {:.7}, {:.7}", f.origin().lat, f.origin().lon);
     println!("tile side   {} m", grid.tile_side());
+    if grid.stride() != grid.tile_side() {
+        println!("stride      {} m (tiles overlap)", grid.stride());
+    }
     println!(
         "tiles       {} × {} = {}",
         grid.cols(),

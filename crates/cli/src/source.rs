@@ -63,7 +63,11 @@ impl SourceArgs {
     /// The tile grid: the whole synthetic city, or the area given.
     pub fn grid(&self, city: Option<&City>) -> Result<TileGrid> {
         match city {
-            Some(c) if !self.area.given() => Ok(TileGrid::new(*c.area(), self.area.tile_side())?),
+            Some(c) if !self.area.given() => Ok(TileGrid::with_stride(
+                *c.area(),
+                self.area.tile_side(),
+                self.area.tile_stride(),
+            )?),
             Some(_) => bail!(
                 "a synthetic city's database covers the whole city: leave out --origin/--bbox"
             ),

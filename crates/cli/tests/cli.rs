@@ -28,15 +28,10 @@ fn help_lists_every_subcommand() {
 fn grid_writes_geojson_and_locate_finds_the_tile() {
     let dir = tempfile::tempdir().unwrap();
     let gj = dir.path().join("tiles.geojson");
-    let out = rewag(&[
-        "grid",
-        "--origin",
-        "41.8781,-87.6298",
-        "--extent",
-        "600,300",
-        "--geojson",
-        gj.to_str().unwrap(),
-    ]);
+    // A 600 m × 300 m area in Chicago, then the flags of each call.
+    let area = ["--origin", "41.8781,-87.6298", "--extent", "600,300"];
+    let with_area = |cmd: &str, rest: &[&str]| rewag(&[&[cmd][..], &area, rest].concat());
+    let out = with_area("grid", &["--geojson", gj.to_str().unwrap()]);
     assert!(
         out.status.success(),
         "{}",
@@ -47,29 +42,31 @@ fn grid_writes_geojson_and_locate_finds_the_tile() {
         serde_json::from_str(&std::fs::read_to_string(&gj).unwrap()).unwrap();
     assert_eq!(doc["features"].as_array().unwrap().len(), 50);
 
-    let out = rewag(&[
-        "locate",
-        "--origin",
-        "41.8781,-87.6298",
-        "--extent",
-        "600,300",
-        "--point",
-        "41.8781,-87.6298",
-    ]);
+    let out = with_area("locate", &["--point", "41.8781,-87.6298"]);
     assert!(out.status.success());
     assert!(String::from_utf8_lossy(&out.stdout).contains("col 5, row 2"));
     // Outside, and malformed input: clear errors, no panic.
-    let out = rewag(&[
-        "locate",
-        "--origin",
-        "41.8781,-87.6298",
-        "--extent",
-        "600,300",
-        "--point",
-        "42.0,-87.6298",
-    ]);
+    let out = with_area("locate", &["--point", "42.0,-87.6298"]);
     assert!(
         !out.status.success() && String::from_utf8_lossy(&out.stderr).contains("outside the grid")
+    );
+    // Half-stride tiles: four times as many, still 60 m each; a stride
+    // past the side is refused with the flag named.
+    let out = with_area("grid", &["--tile-stride", "30"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("20 × 10 = 200"),
+        "{text}"
+    );
+    assert!(
+        text.contains("tile side   60 m") && text.contains("stride      30 m"),
+        "{text}"
+    );
+    let out = rewag(&["grid", "--origin", "0,0", "--tile-stride", "90"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("--tile-stride") && err.contains("gaps"),
+        "{err}"
     );
     let out = rewag(&["grid", "--origin", "41.8781,abc"]);
     let err = String::from_utf8_lossy(&out.stderr);
