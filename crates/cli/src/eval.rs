@@ -97,6 +97,12 @@ pub struct EvalArgs {
     /// protocol, or 1, the tile centre only.
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..=9))]
     retrieval_offsets: u16,
+    /// Distance between tile centres, metres, of the localization database
+    /// and of the grids σ is calibrated and retrieval measured on (default:
+    /// the 60 m tile side, the paper's non-overlapping grid; 30 keeps every
+    /// particle within a quarter tile of its tile's centre).
+    #[arg(long, value_name = "METRES")]
+    tile_stride: Option<f64>,
 }
 
 /// One experimental setting.
@@ -180,6 +186,7 @@ struct Evaluator {
     calibrate_sigma: bool,
     sigma_scale: f64,
     tempering_ess: Option<f64>,
+    tile_stride: f64,
 }
 
 /// A city with the grid of all its tiles: where retrieval is measured (by
@@ -191,14 +198,15 @@ struct HeldOutCity {
 }
 
 impl HeldOutCity {
-    fn new(seed: u64, style: Style, size: f64) -> Result<Self> {
+    /// The city's 60 m tiles centred every `stride` metres.
+    fn new(seed: u64, style: Style, size: f64, stride: f64) -> Result<Self> {
         let city = City::new(CityConfig {
             seed,
             style,
             size,
             origin: None,
         })?;
-        let grid = TileGrid::new(*city.area(), TileGrid::DEFAULT_TILE_SIDE)?;
+        let grid = TileGrid::with_stride(*city.area(), TileGrid::DEFAULT_TILE_SIDE, stride)?;
         Ok(Self { city, grid })
     }
 
@@ -236,9 +244,10 @@ impl HeldOutCity {
 }
 
 /// A model's measurement noise in similarity units (see
-/// `EvalArgs::calibrate_sigma`), measured on the validation city.
-fn calibrated_sigma(model: &Model, s: &Scenario) -> Result<f64> {
-    let val = HeldOutCity::new(202, Style::Organic, 2000.0)?;
+/// `EvalArgs::calibrate_sigma`), measured on the validation city with the
+/// tile stride of the database it will be used with.
+fn calibrated_sigma(model: &Model, s: &Scenario, stride: f64) -> Result<f64> {
+    let val = HeldOutCity::new(202, Style::Organic, 2000.0, stride)?;
     let tiles = val.tiles(model);
     Ok(val
         .recall(
@@ -262,9 +271,16 @@ impl Evaluator {
         multinomial: bool,
     ) -> Result<RunSummary> {
         let city = City::new(s.city).context("building the city")?;
-        let grid = TileGrid::new(*city.area(), TileGrid::DEFAULT_TILE_SIDE)?;
+        let side = TileGrid::DEFAULT_TILE_SIDE;
+        let grid =
+            TileGrid::with_stride(*city.area(), side, self.tile_stride).context("--tile-stride")?;
+        let stride = if self.tile_stride == side {
+            String::new()
+        } else {
+            format!("-stride{}", self.tile_stride)
+        };
         let db_path = self.out.join(format!(
-            "{:?}-{}-{}-{}.db.safetensors",
+            "{:?}-{}-{}-{}{stride}.db.safetensors",
             s.city.style,
             s.city.seed,
             s.city.size,
@@ -279,7 +295,7 @@ impl Evaluator {
             64,
         )?;
         let similarity_sigma = if self.calibrate_sigma {
-            let noise = calibrated_sigma(model, s)?;
+            let noise = calibrated_sigma(model, s, self.tile_stride)?;
             let sigma = self.sigma_scale * noise;
             eprintln!(
                 "{name}: σ = {} × the calibrated noise {noise:.3} = {sigma:.3}",
@@ -412,6 +428,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         calibrate_sigma: a.calibrate_sigma,
         sigma_scale: a.sigma_scale,
         tempering_ess: a.tempering_ess,
+        tile_stride: a.tile_stride.unwrap_or(TileGrid::DEFAULT_TILE_SIDE),
     };
     let main = load_model(&model_or_default(&a.model, "synthetic-small.safetensors"))?;
     if a.experiment == Experiment::Retrieval {
@@ -485,6 +502,7 @@ fn retrieval(a: &EvalArgs, main: &Model) -> Result<()> {
         a.retrieval_seed,
         a.retrieval_style,
         a.retrieval_size_km * 1000.0,
+        a.tile_stride.unwrap_or(TileGrid::DEFAULT_TILE_SIDE),
     )?;
     let grid = &test.grid;
     let mut models = vec![("pose-aware".to_string(), main.clone())];

@@ -13,6 +13,11 @@ use rewag_net::{preprocess, Model, NetConfig};
 use rewag_world::{Camera, City, CityConfig, Condition, Style};
 
 fn setup(dir: &std::path::Path) -> (City, Model, Database) {
+    setup_with_stride(dir, 60.0)
+}
+
+/// A 480 m × 360 m database of 60 m tiles centred every `stride` metres.
+fn setup_with_stride(dir: &std::path::Path, stride: f64) -> (City, Model, Database) {
     let city = City::new(CityConfig {
         seed: 8,
         style: Style::Organic,
@@ -23,7 +28,7 @@ fn setup(dir: &std::path::Path) -> (City, Model, Database) {
     let config = NetConfig::tiny();
     let model = Model::new(config, &Device::flex(), 3).unwrap();
     let area = SearchArea::in_frame(*city.frame(), Enu::new(-240.0, -180.0), 480.0, 360.0).unwrap();
-    let grid = TileGrid::new(area, 60.0).unwrap();
+    let grid = TileGrid::with_stride(area, 60.0, stride).unwrap();
     let db = build(
         &dir.join("db.safetensors"),
         &model,
@@ -43,6 +48,36 @@ fn setup(dir: &std::path::Path) -> (City, Model, Database) {
 fn particles_are_scored_at_their_tile_and_offset() {
     let dir = tempfile::tempdir().unwrap();
     let (city, model, db) = setup(dir.path());
+    scored_at_tile_and_offset(&city, &model, &db, 0.5);
+}
+
+#[test]
+fn with_overlapping_tiles_particles_are_scored_at_the_nearest_centre() {
+    let dir = tempfile::tempdir().unwrap();
+    let (city, model, db) = setup_with_stride(dir.path(), 30.0);
+    assert_eq!(db.len(), 16 * 12);
+    // Each stored descriptor is that of the 60 m square around its centre.
+    let grid = *db.grid();
+    let px = 32;
+    for index in [0, 77, 191] {
+        let tile = grid.tile(index).unwrap();
+        let image = city.square(grid.centre(tile), 60.0, px, Condition::Sunny);
+        let want = model.tile_descriptors(&[&image]);
+        let got = db.descriptor(index).unwrap();
+        let diff = want
+            .iter()
+            .zip(got)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max);
+        assert!(diff < 1e-5, "tile {index}: descriptors differ by {diff}");
+    }
+    scored_at_tile_and_offset(&city, &model, &db, 0.25);
+}
+
+/// Every particle inside the database is scored, through the shortcut, as
+/// the network scores its pose in its tile, at most `reach` (normalized)
+/// from that tile's centre; particles outside get NaN and the floor.
+fn scored_at_tile_and_offset(city: &City, model: &Model, db: &Database, reach: f64) {
     let img = city.view(
         &Camera::street(Enu::new(10.0, 5.0), 1.0, 90.0, 32, 16),
         Condition::Sunny,
@@ -67,7 +102,7 @@ fn particles_are_scored_at_their_tile_and_offset() {
     let particles = Particles::from_positions(&positions, None);
     let mut buffers = Buffers::default();
     let mut m = TileMeasurement::new(
-        &db,
+        db,
         &scorer,
         heading,
         SimilarityModel::Gaussian { sigma: 0.1 },
@@ -84,6 +119,10 @@ fn particles_are_scored_at_their_tile_and_offset() {
                 assert!(out[i].is_finite() && out[i] < 0.0, "…and scored as outside");
             }
             Some(loc) => {
+                assert!(
+                    loc.offset.dx.abs() <= reach && loc.offset.dy.abs() <= reach,
+                    "particle {i}: {loc:?}"
+                );
                 let u = c
                     .pose
                     .encode(heading as f32, loc.offset.dx as f32, loc.offset.dy as f32);

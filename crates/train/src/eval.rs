@@ -5,7 +5,9 @@
 //! scored at the query's true heading and the best of a 3×3 grid of in-tile
 //! offsets (δ ∈ {−⅓, 0, ⅓}², as the particles spread in that tile would see
 //! it), through the exact shortcut; [`recall`] takes another grid too
-//! (1×1: the tile centre only). The true tile is the one containing the
+//! (1×1: the tile centre only). On a grid of overlapping tiles the particles
+//! in a tile span only its cell, so the offsets shrink with the stride
+//! (stride T/2: δ ∈ {−⅙, 0, ⅙}²). The true tile is the one containing the
 //! pose; a hit is a top-1 tile that is the true tile or one of its eight
 //! neighbours (which share the view's surroundings, as VIGOR's
 //! semi-positives do).
@@ -78,7 +80,8 @@ pub fn cell_centres(n: usize) -> Vec<f32> {
 /// Recall of `queries` random road views (FOV, size, condition given),
 /// pose-aware candidates scored at the best of an `offsets_per_axis`² grid
 /// of cell centres ([`ISSUE_OFFSETS`] for the issue's protocol; 1: the tile
-/// centre only).
+/// centre only), the cells dividing the part of the tile a particle can be
+/// in (all of it unless the tiles overlap).
 #[allow(clippy::too_many_arguments)]
 pub fn recall(
     model: &Model,
@@ -101,7 +104,11 @@ pub fn recall(
     let mut gap2 = 0.0f64;
     let top_pct = ((n as f64) * 0.01).ceil().max(1.0) as usize;
     let (lo, hi) = grid.bounds();
-    let offsets = cell_centres(offsets_per_axis);
+    let reach = (grid.stride() / grid.tile_side()) as f32;
+    let offsets: Vec<f32> = cell_centres(offsets_per_axis)
+        .into_iter()
+        .map(|d| d * reach)
+        .collect();
     for _ in 0..queries {
         let p = loop {
             let p = road_position(city, rng);
