@@ -5,6 +5,10 @@
 //! `Localizer::step`. The shipped model (`models/synthetic-small.safetensors`)
 //! over a 1.8 km synthetic city (900 tiles).
 //!
+//! `shortcut/half-stride` scores the same particles against a database of
+//! the same 60 m tiles centred every 30 m (four times the tiles, overlapping
+//! by half: `TileGrid::with_stride`).
+//!
 //! `reference/copy-particles` copies the particle state once: the memory
 //! floor the README's ratios are taken against.
 
@@ -37,20 +41,23 @@ fn bench_frame(c: &mut Criterion) {
         origin: None,
     })
     .unwrap();
-    let grid = TileGrid::new(*city.area(), 60.0).unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let db = build(
-        &dir.path().join("db.safetensors"),
-        &model,
-        &mut CitySource { city: &city },
-        grid,
-        BuildOptions {
-            tile_px: model.config.sat_size[1] as u32,
-            batch: 64,
-        },
-        |_| {},
-    )
-    .unwrap();
+    let database = |stride: f64, name: &str| {
+        build(
+            &dir.path().join(name),
+            &model,
+            &mut CitySource { city: &city },
+            TileGrid::with_stride(*city.area(), 60.0, stride).unwrap(),
+            BuildOptions {
+                tile_px: model.config.sat_size[1] as u32,
+                batch: 64,
+            },
+            |_| {},
+        )
+        .unwrap()
+    };
+    let db = database(60.0, "db.safetensors");
+    let half_stride = database(30.0, "half-stride.safetensors");
     let [h, w] = model.config.ground_size;
     let image = city.view(
         &Camera::street(Enu::new(0.0, 0.0), 0.3, 90.0, w as u32, h as u32),
@@ -78,19 +85,30 @@ fn bench_frame(c: &mut Criterion) {
     let particles = pf.particles().clone();
     let mut buffers = Buffers::default();
     let mut out = vec![0.0; PARTICLES];
-    group.bench_function("shortcut", |b| {
-        b.iter(|| {
-            let mut m = TileMeasurement::new(
-                &db,
-                &scorer,
-                0.3,
-                SimilarityModel::Gaussian { sigma: 0.1 },
-                &mut buffers,
-            );
-            m.log_likelihoods(&particles, &mut out);
-            black_box(&out);
-        })
-    });
+    for (name, db) in [("shortcut", &db), ("shortcut/half-stride", &half_stride)] {
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let mut m = TileMeasurement::new(
+                    db,
+                    &scorer,
+                    0.3,
+                    SimilarityModel::Gaussian { sigma: 0.1 },
+                    &mut buffers,
+                );
+                m.log_likelihoods(&particles, &mut out);
+                black_box(&out);
+            })
+        });
+    }
+    // The filter bench scores the plain database's similarities.
+    TileMeasurement::new(
+        &db,
+        &scorer,
+        0.3,
+        SimilarityModel::Gaussian { sigma: 0.1 },
+        &mut buffers,
+    )
+    .log_likelihoods(&particles, &mut out);
     let sims = buffers.similarities.clone();
     let mut pf = ParticleFilter::new(config.filter.clone(), prior).unwrap();
     group.bench_function("filter", |b| {
