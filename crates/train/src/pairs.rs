@@ -22,6 +22,13 @@ pub struct PairConfig {
     /// Ground view [width, height].
     pub ground_size: [u32; 2],
     pub fov_deg: f64,
+    /// With a value [min, max], each training view's FOV is drawn uniformly
+    /// from it (for cameras other than the validation's `fov_deg`, as the
+    /// paper's 72° Boston camera); without, every view has `fov_deg`.
+    /// (Left out of the serialized config when absent, so that checkpoints
+    /// of recipes without it keep their fingerprint.)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fov_range_deg: Option<[f64; 2]>,
     /// Conditions the ground views are drawn in, uniformly.
     pub conditions: Vec<Condition>,
 }
@@ -33,7 +40,20 @@ impl Default for PairConfig {
             tile_px: 128,
             ground_size: [128, 64],
             fov_deg: 90.0,
+            fov_range_deg: None,
             conditions: vec![Condition::Sunny],
+        }
+    }
+}
+
+impl PairConfig {
+    /// One view's FOV: `fov_deg`, or drawn from the range when one is set
+    /// (no draw otherwise, so a fixed-FOV recipe's batches do not change).
+    pub fn fov(&self, rng: &mut impl Rng) -> f64 {
+        match self.fov_range_deg {
+            Some([lo, hi]) if lo < hi => rng.random_range(lo..hi),
+            Some([lo, _]) => lo,
+            None => self.fov_deg,
         }
     }
 }
@@ -136,10 +156,11 @@ pub fn example_at(city: &City, cfg: &PairConfig, position: Enu, rng: &mut impl R
     let t = cfg.tile_side;
     let heading = rng.random_range(0.0..std::f64::consts::TAU);
     let condition = cfg.conditions[rng.random_range(0..cfg.conditions.len().max(1))];
+    let fov = cfg.fov(rng);
     let cam = Camera::street(
         position,
         heading,
-        cfg.fov_deg,
+        fov,
         cfg.ground_size[0],
         cfg.ground_size[1],
     );
@@ -230,10 +251,11 @@ impl VigorExamples {
         let s = &self.samples[rng.random_range(0..self.samples.len())];
         let pano = read_rgb(&self.data.panorama_path(s))?;
         let heading: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+        let fov = cfg.fov(rng);
         let ground = rewag_data::crop::panorama(
             &pano,
             heading.to_degrees(),
-            cfg.fov_deg,
+            fov,
             cfg.ground_size[0],
             cfg.ground_size[1],
         );
@@ -264,5 +286,32 @@ impl VigorExamples {
             semi: read_rgb(&self.data.satellite_path(&s.city, &semi.tile))?,
             hard: read_rgb(&self.data.satellite_path(&s.city, hard))?,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::PairConfig;
+    use rand::{Rng, SeedableRng};
+    use rand_pcg::Pcg64Mcg;
+
+    #[test]
+    fn a_fixed_fov_draws_nothing_and_a_range_draws_within_it() {
+        let fixed = PairConfig::default();
+        let mut rng = Pcg64Mcg::seed_from_u64(3);
+        let mut twin = rng.clone();
+        assert_eq!(fixed.fov(&mut rng), 90.0);
+        // The generator did not move: fixed-FOV batches are as before.
+        assert_eq!(rng.random::<u64>(), twin.random::<u64>());
+        let range = PairConfig {
+            fov_range_deg: Some([70.0, 90.0]),
+            ..PairConfig::default()
+        };
+        let fovs: Vec<f64> = (0..200).map(|_| range.fov(&mut rng)).collect();
+        assert!(fovs.iter().all(|f| (70.0..90.0).contains(f)), "{fovs:?}");
+        let (lo, hi) = fovs
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &f| (a.min(f), b.max(f)));
+        assert!(lo < 72.0 && hi > 88.0, "spread {lo}..{hi}");
     }
 }

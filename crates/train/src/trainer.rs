@@ -438,6 +438,29 @@ pub fn train(
             )));
         }
     }
+    let range = cfg.pairs.fov_range_deg.unwrap_or([cfg.pairs.fov_deg; 2]);
+    for (field, fov) in [
+        ("pairs.fov_deg", Some(cfg.pairs.fov_deg)),
+        ("pairs.fov_range_deg", Some(range[0])),
+        ("pairs.fov_range_deg", Some(range[1])),
+    ] {
+        if let Some(fov) = fov.filter(|f| !(*f > 0.0 && *f < 180.0)) {
+            return Err(TrainError::Config(format!(
+                "{field} must be between 0 and 180 degrees, got {fov}"
+            )));
+        }
+    }
+    if range[0] > range[1] {
+        return Err(TrainError::Config(format!(
+            "pairs.fov_range_deg is [min, max], got [{}, {}]",
+            range[0], range[1]
+        )));
+    }
+    if cfg.pairs.conditions.is_empty() {
+        return Err(TrainError::Config(
+            "pairs.conditions is empty: name at least one of sunny, overcast, dusk".into(),
+        ));
+    }
     let source = ExampleSource::open(cfg)?;
     if cfg.anywhere_negatives > 0 && !matches!(source, ExampleSource::Cities(_)) {
         return Err(TrainError::Config(
@@ -704,6 +727,24 @@ mod tests {
                 })
             })
             .collect()
+    }
+
+    #[test]
+    fn bad_views_are_refused_before_any_work() {
+        let mut cfg = TrainConfig::default();
+        cfg.pairs.fov_range_deg = Some([70.0, 180.0]);
+        let err = super::train(&cfg, false, |_| {}).unwrap_err().to_string();
+        assert!(
+            err.contains("pairs.fov_range_deg") && err.contains("180"),
+            "{err}"
+        );
+        cfg.pairs.fov_range_deg = Some([90.0, 70.0]);
+        let err = super::train(&cfg, false, |_| {}).unwrap_err().to_string();
+        assert!(err.contains("[min, max]"), "{err}");
+        cfg.pairs.fov_range_deg = None;
+        cfg.pairs.conditions.clear();
+        let err = super::train(&cfg, false, |_| {}).unwrap_err().to_string();
+        assert!(err.contains("pairs.conditions"), "{err}");
     }
 
     #[test]
