@@ -1,0 +1,56 @@
+//! The recipes under `configs/` parse (unknown fields are refused), and
+//! each shipped one's model file is in `models/` with the architecture the
+//! recipe names — a model retrained from a changed recipe, or a recipe
+//! edited without retraining, fails here.
+
+use burn::tensor::Device;
+use rewag_net::Model;
+use rewag_train::trainer::TrainConfig;
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn recipes(dir: &Path) -> Vec<(PathBuf, TrainConfig)> {
+    let mut out: Vec<_> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .map(|p| {
+            let text = std::fs::read_to_string(&p).unwrap();
+            let cfg: TrainConfig =
+                toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            (p, cfg)
+        })
+        .collect();
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
+#[test]
+fn every_recipe_parses_and_every_shipped_model_matches_its_recipe() {
+    let shipped = recipes(&root().join("configs"));
+    assert!(shipped.len() >= 5, "{} shipped recipes", shipped.len());
+    for (path, cfg) in &shipped {
+        assert!(
+            cfg.out.starts_with("models"),
+            "{}: a shipped recipe writes under models/, not {}",
+            path.display(),
+            cfg.out.display()
+        );
+        let model = root().join(&cfg.out);
+        if let Err(e) = Model::load(&model, Some(&cfg.net), &Device::flex()) {
+            panic!("{} (from {}): {e}", model.display(), path.display());
+        }
+    }
+    let experiments = recipes(&root().join("configs/experiments"));
+    assert!(!experiments.is_empty());
+    for (path, cfg) in &experiments {
+        assert!(
+            !cfg.out.starts_with("models"),
+            "{}: an experiment must not overwrite a shipped model",
+            path.display()
+        );
+    }
+}
