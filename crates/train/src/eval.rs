@@ -10,7 +10,8 @@
 //! (stride T/2: δ ∈ {−⅙, 0, ⅙}²). The true tile is the one containing the
 //! pose; a hit is a top-1 tile that is the true tile or one of its eight
 //! neighbours (which share the view's surroundings, as VIGOR's
-//! semi-positives do).
+//! semi-positives do) — one stride away, so on an overlapping grid a hit
+//! is a top-1 tile within half a tile of the true one.
 
 use crate::pairs::{on_road, road_position};
 use image::RgbImage;
