@@ -432,7 +432,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     };
     let main = load_model(&model_or_default(&a.model, "synthetic-small.safetensors"))?;
     if a.experiment == Experiment::Retrieval {
-        return retrieval(&a, &main);
+        return retrieval(&a, &main, ev.tile_stride);
     }
     println!("{}", output::table_header());
     match a.experiment {
@@ -497,12 +497,12 @@ pub fn run(a: EvalArgs) -> Result<()> {
 /// tile is scored at the query's true heading and, for pose-aware models,
 /// the best of an N × N grid of in-tile offsets (`--retrieval-offsets`,
 /// 3 by default; see `rewag_train::eval`).
-fn retrieval(a: &EvalArgs, main: &Model) -> Result<()> {
+fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
     let test = HeldOutCity::new(
         a.retrieval_seed,
         a.retrieval_style,
         a.retrieval_size_km * 1000.0,
-        a.tile_stride.unwrap_or(TileGrid::DEFAULT_TILE_SIDE),
+        stride,
     )?;
     let grid = &test.grid;
     let mut models = vec![("pose-aware".to_string(), main.clone())];

@@ -39,7 +39,7 @@ fn contains(other: &Example, e: &Example, tile_side: Option<f64>) -> bool {
             other.position.x - other.positive_offset[0] * t,
             other.position.y - other.positive_offset[1] * t,
         );
-        centred_contains(centre, e, Some(t))
+        centred_contains(centre, e, t)
     })
 }
 
@@ -80,15 +80,12 @@ fn wrong_offset(truth: [f64; 2], rng: &mut impl Rng) -> [f64; 2] {
     }
 }
 
-/// Whether the tile centred at `centre` contains the pose of `e` (never
-/// without a shared metric frame).
-fn centred_contains(centre: Enu, e: &Example, tile_side: Option<f64>) -> bool {
-    tile_side.is_some_and(|t| {
-        (e.position.x - centre.x)
-            .abs()
-            .max((e.position.y - centre.y).abs())
-            < t / 2.0
-    })
+/// Whether the tile of side `t` centred at `centre` contains the pose of `e`.
+fn centred_contains(centre: Enu, e: &Example, t: f64) -> bool {
+    (e.position.x - centre.x)
+        .abs()
+        .max((e.position.y - centre.y).abs())
+        < t / 2.0
 }
 
 pub fn scores(
@@ -201,7 +198,8 @@ pub fn scores(
         valid.extend(
             anywhere
                 .iter()
-                .map(|t| f32::from(u8::from(!centred_contains(t.centre, e, tile_side)))),
+                .map(|a| tile_side.is_some_and(|t| centred_contains(a.centre, e, t)))
+                .map(|inside| f32::from(u8::from(!inside))),
         );
         if wrong {
             valid.push(1.0);

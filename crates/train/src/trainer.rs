@@ -440,11 +440,12 @@ pub fn train(
     }
     let range = cfg.pairs.fov_range_deg.unwrap_or([cfg.pairs.fov_deg; 2]);
     for (field, fov) in [
-        ("pairs.fov_deg", Some(cfg.pairs.fov_deg)),
-        ("pairs.fov_range_deg", Some(range[0])),
-        ("pairs.fov_range_deg", Some(range[1])),
+        ("pairs.fov_deg", cfg.pairs.fov_deg),
+        ("pairs.fov_range_deg", range[0]),
+        ("pairs.fov_range_deg", range[1]),
     ] {
-        if let Some(fov) = fov.filter(|f| !(*f > 0.0 && *f < 180.0)) {
+        // Written so that NaN is refused too.
+        if !(fov > 0.0 && fov < 180.0) {
             return Err(TrainError::Config(format!(
                 "{field} must be between 0 and 180 degrees, got {fov}"
             )));

@@ -54,6 +54,11 @@ fn spread(cfg: &TrainConfig, source: &ExampleSource, step: usize) -> f64 {
 }
 
 /// Largest minus smallest value.
+/// A tensor's values, row-major.
+fn values<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
+    t.into_data().convert::<f32>().try_to_vec::<f32>().unwrap()
+}
+
 fn range(v: &[f64]) -> f64 {
     v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
 }
@@ -101,13 +106,7 @@ fn a_tile_that_contains_the_pose_is_no_negative() {
             wrong_offset: false,
             best_offset: false,
         };
-        let s = scores(&model, &batch, &[], negatives, &mut rng);
-        s.valid
-            .into_data()
-            .convert::<f32>()
-            .as_slice::<f32>()
-            .unwrap()
-            .to_vec()
+        values(scores(&model, &batch, &[], negatives, &mut rng).valid)
     };
     // Rows: the hard negative first, then the other examples in order.
     assert_eq!(
@@ -166,12 +165,7 @@ fn offset_margin(model: &Model, batch: &[Example], seed: u64) -> f32 {
         &mut Pcg64Mcg::seed_from_u64(seed),
     );
     let [b, m] = s.neg.dims();
-    let pos = s.pos.into_data().convert::<f32>();
-    let neg = s.neg.into_data().convert::<f32>();
-    let (pos, neg) = (
-        pos.as_slice::<f32>().unwrap(),
-        neg.as_slice::<f32>().unwrap(),
-    );
+    let (pos, neg) = (values(s.pos), values(s.neg));
     (0..b).map(|i| pos[i] - neg[i * m + m - 1]).sum::<f32>() / b as f32
 }
 
@@ -242,12 +236,7 @@ fn best_offset_negatives_take_the_best_cell() {
     };
     let s = scores(&model, &batch, &[], negatives, &mut rng);
     assert_eq!(s.neg.dims(), [3, 3]);
-    let neg = s
-        .neg
-        .into_data()
-        .convert::<f32>()
-        .try_to_vec::<f32>()
-        .unwrap();
+    let neg = values(s.neg);
     let c = &model.config;
     let n = 30; // dense grid points per axis, 10 per cell
     let mut meaningful = 0;
@@ -372,12 +361,7 @@ fn anywhere_tiles_are_negatives_unless_they_contain_the_pose() {
     let s = scores(&model, &batch, &anywhere, negatives, &mut rng);
     // Columns: the hard negative, the two other examples, the two tiles.
     assert_eq!(s.neg.dims(), [3, 5]);
-    let valid = s
-        .valid
-        .into_data()
-        .convert::<f32>()
-        .try_to_vec::<f32>()
-        .unwrap();
+    let valid = values(s.valid);
     assert_eq!(
         valid,
         vec![
@@ -387,12 +371,7 @@ fn anywhere_tiles_are_negatives_unless_they_contain_the_pose() {
         ]
     );
     // Each tile's column is the similarity of that view and that tile.
-    let neg = s
-        .neg
-        .into_data()
-        .convert::<f32>()
-        .try_to_vec::<f32>()
-        .unwrap();
+    let neg = values(s.neg);
     let c = &model.config;
     for (i, e) in batch.iter().enumerate() {
         let image = preprocess::batch(&[&e.ground], c.ground_size, c.normalization, &model.device);
