@@ -259,6 +259,13 @@ impl ParticleFilter {
                 *l = f64::NEG_INFINITY;
             }
         }
+        // A likelihood means the same up to a constant: taking the largest
+        // out keeps the old weights' digits when the values are huge
+        // (2.5e13 + ln w would round ln w to the nearest 0.004).
+        let top = weights::max(ll);
+        if top.is_finite() {
+            ll.iter_mut().for_each(|l| *l -= top);
+        }
         let tempering = self
             .config
             .tempering_ess

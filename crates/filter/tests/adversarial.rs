@@ -97,6 +97,20 @@ fn huge_dynamic_range_and_collapse() {
 }
 
 #[test]
+fn a_huge_constant_likelihood_leaves_the_weights_as_they_were() {
+    // Found by the property test below: 2.5e13 + ln w rounded every log
+    // weight to a multiple of 0.004, and the weights summed to 1.0015.
+    let mut pf = filter(37);
+    pf.update(&mut Fixed((0..37).map(|i| -0.1 * i as f64).collect()));
+    let before = pf.particles().log_weight.clone();
+    pf.update(&mut Fixed(vec![25360979720766.44]));
+    assert_distribution(&pf);
+    for (a, b) in pf.particles().log_weight.iter().zip(&before) {
+        assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+    }
+}
+
+#[test]
 fn a_single_particle_filter_works() {
     let mut pf = filter(1);
     pf.predict(Enu::new(1.0, 1.0), 0.0);
