@@ -520,11 +520,16 @@ fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
         }
     }
     println!(
-        "{} city seed {}, {} km: {} tiles of 60 m (1% = {} tiles), {} views at 90° FOV; pose-aware tiles at the best of {n}×{n} offsets",
+        "{} city seed {}, {} km: {} tiles of 60 m{} (1% = {} tiles), {} views at 90° FOV; pose-aware tiles at the best of {n}×{n} offsets",
         format!("{:?}", a.retrieval_style).to_lowercase(),
         a.retrieval_seed,
         a.retrieval_size_km,
         grid.len(),
+        if stride == grid.tile_side() {
+            String::new()
+        } else {
+            format!(" every {stride} m")
+        },
         (grid.len() as f64 * 0.01).ceil(),
         a.queries,
         n = a.retrieval_offsets

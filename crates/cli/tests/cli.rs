@@ -125,3 +125,41 @@ fn world_writes_every_product_and_is_reproducible() {
         .join("vigor/splits/Synth7/pano_label_balanced.txt")
         .exists());
 }
+
+#[test]
+fn eval_retrieval_says_which_grid_it_measured_on() {
+    let out = tempfile::tempdir().unwrap();
+    let dir = out.path().to_str().unwrap();
+    let small = ["--retrieval-size-km", "0.3", "--queries", "3", "--out", dir];
+    for (stride, header) in [
+        (None, "25 tiles of 60 m (1% = 1 tiles)"),
+        (Some("30"), "100 tiles of 60 m every 30 m (1% = 1 tiles)"),
+    ] {
+        let mut args = vec!["eval", "retrieval"];
+        args.extend(small);
+        if let Some(s) = stride {
+            args.extend(["--tile-stride", s]);
+        }
+        let o = rewag(&args);
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success(),
+            "{text}{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(text.lines().next().unwrap().contains(header), "{text}");
+        // The shipped pose-aware and no-pose models, sunny and overcast,
+        // each with six rates that are percentages.
+        let rows: Vec<&str> = text.lines().filter(|l| l.ends_with("% |")).collect();
+        assert_eq!(rows.len(), 4, "{text}");
+        for row in rows {
+            let rates: Vec<f64> = row
+                .split(['|', '/'])
+                .filter_map(|c| c.trim().strip_suffix('%'))
+                .map(|c| c.parse().unwrap())
+                .collect();
+            assert_eq!(rates.len(), 6, "{row}");
+            assert!(rates.iter().all(|r| (0.0..=100.0).contains(r)), "{row}");
+        }
+    }
+}
