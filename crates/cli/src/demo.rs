@@ -61,6 +61,14 @@ pub fn run(a: DemoArgs) -> Result<()> {
         .model
         .clone()
         .unwrap_or_else(|| default_model("synthetic-small.safetensors"));
+    let config = crate::localize::FilterArgs {
+        particles: a.particles,
+        similarity_sigma: a.similarity_sigma,
+        multinomial_every_step: false,
+        tempering_ess: None,
+        seed: a.seed,
+    }
+    .config()?;
     let model = load_model(&model_path)?;
     let city = City::new(CityConfig {
         seed: a.seed,
@@ -115,14 +123,6 @@ pub fn run(a: DemoArgs) -> Result<()> {
         a.sigma
     );
     let map = city_map(&city, &grid, 1024);
-    let config = crate::localize::FilterArgs {
-        particles: a.particles,
-        similarity_sigma: a.similarity_sigma,
-        multinomial_every_step: false,
-        tempering_ess: None,
-        seed: a.seed,
-    }
-    .config();
     let outputs = OutputArgs {
         out: a.out.clone(),
         clouds: Vec::new(),

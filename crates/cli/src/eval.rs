@@ -336,7 +336,7 @@ impl Evaluator {
                 tempering_ess: self.tempering_ess,
                 seed: run + 1,
             }
-            .config();
+            .config()?;
             let steps = run_frames(
                 model,
                 &db,
@@ -420,6 +420,16 @@ pub fn run(a: EvalArgs) -> Result<()> {
         "--sigma-scale must be a positive number, got {}",
         a.sigma_scale
     );
+    // Every run's settings but σ and the seed, refused before any database
+    // is built.
+    FilterArgs {
+        particles: a.particles,
+        similarity_sigma: a.similarity_sigma,
+        multinomial_every_step: false,
+        tempering_ess: a.tempering_ess,
+        seed: 0,
+    }
+    .config()?;
     let ev = Evaluator {
         out: a.out.clone(),
         runs: a.runs.max(1),

@@ -146,7 +146,9 @@ pub struct FilterArgs {
 }
 
 impl FilterArgs {
-    pub fn config(&self) -> LocalizerConfig {
+    /// The localizer's settings, checked (so a bad flag is refused before
+    /// a database is built or a model loaded).
+    pub fn config(&self) -> Result<LocalizerConfig> {
         let mut filter = FilterConfig {
             particles: self.particles,
             seed: self.seed,
@@ -159,12 +161,16 @@ impl FilterArgs {
                 ess_threshold: None,
             };
         }
-        LocalizerConfig {
+        let config = LocalizerConfig {
             filter,
             similarity: SimilarityModel::Gaussian {
                 sigma: self.similarity_sigma,
             },
-        }
+        };
+        config
+            .validate()
+            .context("--particles / --similarity-sigma / --tempering-ess")?;
+        Ok(config)
     }
 }
 
@@ -397,11 +403,11 @@ pub fn localize_and_write(
 }
 
 pub fn run(a: LocalizeArgs) -> Result<()> {
+    let config = a.filter.config()?;
     let model = load_model(&a.model)?;
     let db = Database::open(&a.db)?;
     db.check_model(&model)?;
     let grid = *db.grid();
-    let config = a.filter.config();
     let city = a.city.build()?;
     let (steps, summary) = if let Some(city) = &city {
         let drive = a.drive.drive(city)?;

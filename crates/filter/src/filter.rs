@@ -53,6 +53,39 @@ impl Default for FilterConfig {
     }
 }
 
+impl FilterConfig {
+    /// Refuses settings the filter cannot run with, before any work (a
+    /// caller can check them before building a database).
+    pub fn validate(&self) -> Result<(), FilterError> {
+        if self.particles == 0 {
+            return Err(FilterError::NoParticles);
+        }
+        if !(0.0..=1.0).contains(&self.recovery_fraction) {
+            return Err(FilterError::Config {
+                field: "recovery_fraction",
+                why: format!("{} is not in [0, 1]", self.recovery_fraction),
+            });
+        }
+        if let Some(tau) = self.tempering_ess {
+            if !(tau > 0.0 && tau <= 1.0) {
+                return Err(FilterError::Config {
+                    field: "tempering_ess",
+                    why: format!("{tau} is not in (0, 1]"),
+                });
+            }
+        }
+        if let Some(beta) = self.resampling.ess_threshold {
+            if !(0.0..=1.0).contains(&beta) {
+                return Err(FilterError::Config {
+                    field: "resampling.ess_threshold",
+                    why: format!("{beta} is not in [0, 1]"),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
 #[derive(Debug, Error, PartialEq)]
 pub enum FilterError {
     #[error("the filter needs at least one particle")]
@@ -170,31 +203,7 @@ impl ParticleFilter {
     /// Draws the initial particles from `prior`, which is also the source
     /// recovery re-seeds from (see [`ParticleFilter::with_recovery_source`]).
     pub fn new(config: FilterConfig, prior: Initialization) -> Result<Self, FilterError> {
-        if config.particles == 0 {
-            return Err(FilterError::NoParticles);
-        }
-        if !(0.0..=1.0).contains(&config.recovery_fraction) {
-            return Err(FilterError::Config {
-                field: "recovery_fraction",
-                why: format!("{} is not in [0, 1]", config.recovery_fraction),
-            });
-        }
-        if let Some(tau) = config.tempering_ess {
-            if !(tau > 0.0 && tau <= 1.0) {
-                return Err(FilterError::Config {
-                    field: "tempering_ess",
-                    why: format!("{tau} is not in (0, 1]"),
-                });
-            }
-        }
-        if let Some(beta) = config.resampling.ess_threshold {
-            if !(0.0..=1.0).contains(&beta) {
-                return Err(FilterError::Config {
-                    field: "resampling.ess_threshold",
-                    why: format!("{beta} is not in [0, 1]"),
-                });
-            }
-        }
+        config.validate()?;
         prior.validate().map_err(FilterError::Prior)?;
         let mut rng = Pcg64Mcg::seed_from_u64(config.seed);
         let particles = prior.sample(config.particles, config.initial_heading, &mut rng);

@@ -1,4 +1,4 @@
-use crate::Particles;
+use crate::{FilterError, Particles};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -28,6 +28,23 @@ impl Default for SimilarityModel {
 }
 
 impl SimilarityModel {
+    /// Refuses a σ or λ that would make every likelihood NaN or flat
+    /// (zero, negative, NaN or infinite).
+    pub fn validate(&self) -> Result<(), FilterError> {
+        let (field, v) = match *self {
+            Self::Gaussian { sigma } => ("similarity.sigma", sigma),
+            Self::Exponential { lambda } => ("similarity.lambda", lambda),
+        };
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(FilterError::Config {
+                field,
+                why: format!("{v} is not a positive number"),
+            })
+        }
+    }
+
     /// Log-likelihoods from similarities. A NaN similarity marks a particle
     /// outside the database area: it is scored as `outside`, the similarity
     /// of the worst possible match (−1) unless configured otherwise.
@@ -117,6 +134,24 @@ mod tests {
         // Outside: as bad as a similarity of −1.
         assert!((out[2] - (-(1.9f64.powi(2)) * 50.0)).abs() < 1e-3);
         assert!((out[3] - (-8.0)).abs() < 1e-4);
+    }
+
+    #[test]
+    fn only_positive_finite_scales_are_accepted() {
+        assert!(SimilarityModel::Gaussian { sigma: 0.1 }.validate().is_ok());
+        assert!(SimilarityModel::Exponential { lambda: 3.0 }
+            .validate()
+            .is_ok());
+        for bad in [0.0, -0.1, f64::NAN, f64::INFINITY] {
+            let err = SimilarityModel::Gaussian { sigma: bad }
+                .validate()
+                .unwrap_err();
+            assert!(err.to_string().contains("similarity.sigma"), "{err}");
+            let err = SimilarityModel::Exponential { lambda: bad }
+                .validate()
+                .unwrap_err();
+            assert!(err.to_string().contains("similarity.lambda"), "{err}");
+        }
     }
 
     #[test]

@@ -31,6 +31,15 @@ impl Default for LocalizerConfig {
     }
 }
 
+impl LocalizerConfig {
+    /// Refuses settings the localizer cannot run with; cheap, so callers
+    /// check before building a database.
+    pub fn validate(&self) -> Result<(), FilterError> {
+        self.filter.validate()?;
+        self.similarity.validate()
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum LocalizeError {
     #[error(transparent)]
@@ -103,6 +112,7 @@ impl<'a> Localizer<'a> {
         config: &LocalizerConfig,
         prior: Initialization,
     ) -> Result<Self, LocalizeError> {
+        config.validate()?;
         db.check_model(model)?;
         let (min, max) = db.grid().bounds();
         let filter = ParticleFilter::new(config.filter.clone(), prior)?
