@@ -545,9 +545,9 @@ fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
         n = a.retrieval_offsets
     );
     println!(
-        "| model | condition | recall@1 | recall@5 | recall@1% | hit rate | recall@1%, true tile centred on a road / not |"
+        "| model | condition | recall@1 | recall@5 | recall@1% | hit rate | recall@1%, true tile centred on a road / not | tiles beaten |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     for (name, model) in &models {
         let tiles = test.tiles(model);
         for condition in [Condition::Sunny, Condition::Overcast] {
@@ -559,13 +559,14 @@ fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
                 2024,
             );
             println!(
-                "| {name} | {condition} | {:.1}% | {:.1}% | {:.1}% | {:.1}% | {:.1}% / {:.1}% |",
+                "| {name} | {condition} | {:.1}% | {:.1}% | {:.1}% | {:.1}% | {:.1}% / {:.1}% | {:.1}% |",
                 100.0 * r.r1,
                 100.0 * r.r5,
                 100.0 * r.r1pct,
                 100.0 * r.hit,
                 100.0 * r.r1pct_road_centred,
-                100.0 * r.r1pct_off_road_centred
+                100.0 * r.r1pct_off_road_centred,
+                100.0 * r.beaten
             );
         }
     }

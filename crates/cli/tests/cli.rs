@@ -149,7 +149,7 @@ fn eval_retrieval_says_which_grid_it_measured_on() {
         );
         assert!(text.lines().next().unwrap().contains(header), "{text}");
         // The shipped pose-aware and no-pose models, sunny and overcast,
-        // each with six rates that are percentages.
+        // each with seven rates that are percentages.
         let rows: Vec<&str> = text.lines().filter(|l| l.ends_with("% |")).collect();
         assert_eq!(rows.len(), 4, "{text}");
         for row in rows {
@@ -158,7 +158,7 @@ fn eval_retrieval_says_which_grid_it_measured_on() {
                 .filter_map(|c| c.trim().strip_suffix('%'))
                 .map(|c| c.parse().unwrap())
                 .collect();
-            assert_eq!(rates.len(), 6, "{row}");
+            assert_eq!(rates.len(), 7, "{row}");
             assert!(rates.iter().all(|r| (0.0..=100.0).contains(r)), "{row}");
         }
     }

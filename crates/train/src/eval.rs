@@ -44,6 +44,12 @@ pub struct Recall {
     pub r1pct_road_centred: f64,
     #[serde(default)]
     pub r1pct_off_road_centred: f64,
+    /// Mean over queries of the fraction of the other tiles the true tile
+    /// outscores (ties count against it; chance ½). Unlike recall it moves
+    /// with every rank, so it tells a weak model from a slightly less weak
+    /// one; recall@1% ≥ 80% needs it near 0.99.
+    #[serde(default)]
+    pub beaten: f64,
 }
 
 /// Unit descriptors of every tile of `grid`, row-major [tiles × D].
@@ -103,6 +109,7 @@ pub fn recall(
     // [road-centred, off-road-centred] × [queries, recalled at 1%].
     let mut by_centre = [[0usize; 2]; 2];
     let mut gap2 = 0.0f64;
+    let mut beaten = 0.0f64;
     let top_pct = ((n as f64) * 0.01).ceil().max(1.0) as usize;
     let (lo, hi) = grid.bounds();
     let reach = (grid.stride() / grid.tile_side()) as f32;
@@ -159,6 +166,7 @@ pub fn recall(
         r1 += usize::from(rank < 1);
         r5 += usize::from(rank < 5);
         r1pct += usize::from(rank < top_pct);
+        beaten += (n - 1 - rank) as f64 / (n - 1).max(1) as f64;
         let kind = usize::from(!on_road(city.plan().surface(grid.centre(truth.tile))));
         by_centre[kind][0] += 1;
         by_centre[kind][1] += usize::from(rank < top_pct);
@@ -182,6 +190,7 @@ pub fn recall(
         gap: (gap2 / done.max(1) as f64).sqrt(),
         r1pct_road_centred: by_centre[0][1] as f64 / by_centre[0][0].max(1) as f64,
         r1pct_off_road_centred: by_centre[1][1] as f64 / by_centre[1][0].max(1) as f64,
+        beaten: beaten / done.max(1) as f64,
     }
 }
 

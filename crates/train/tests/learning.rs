@@ -5,7 +5,9 @@
 //! Thresholds (100 tiles of 60 m, 200 queries): chance is 1% for recall@1
 //! and 5% for recall@5. After 400 steps the trained model must reach
 //! recall@5 ≥ 15% (3× chance) and beat the untrained model's recall@5 by
-//! at least 8 points.
+//! at least 8 points; and the true tile must outscore at least 70% of the
+//! other tiles on average (chance 50%; the untrained model's random
+//! features already reach about 66%), 8 points more than untrained.
 
 use burn::tensor::Device;
 use rand::SeedableRng;
@@ -85,6 +87,12 @@ fn a_few_hundred_steps_lift_held_out_recall_above_chance() {
         after.gap
     );
     assert!(after.r5 >= 0.15, "recall@5 {:.1}% < 15%", 100.0 * after.r5);
+    assert!(
+        after.beaten >= 0.7 && after.beaten >= before.beaten + 0.08,
+        "the true tile beats {:.1}% of the others on average ({:.1}% untrained; chance 50%)",
+        100.0 * after.beaten,
+        100.0 * before.beaten
+    );
     assert!(
         after.r5 >= before.r5 + 0.08,
         "recall@5 rose only from {:.1}% to {:.1}%",
