@@ -10,7 +10,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use rewag_filter::{Initialization, RunSummary};
 use rewag_geo::{Enu, TileGrid};
-use rewag_localize::output;
+use rewag_localize::{output, LocalizerConfig};
 use rewag_net::Model;
 use rewag_world::{City, CityConfig, Condition, Style};
 use std::path::PathBuf;
@@ -261,6 +261,23 @@ fn calibrated_sigma(model: &Model, s: &Scenario, stride: f64) -> Result<f64> {
 }
 
 impl Evaluator {
+    /// The localizer's settings for one run, checked.
+    fn filter(
+        &self,
+        similarity_sigma: f64,
+        multinomial: bool,
+        seed: u64,
+    ) -> Result<LocalizerConfig> {
+        FilterArgs {
+            particles: self.particles,
+            similarity_sigma,
+            multinomial_every_step: multinomial,
+            tempering_ess: self.tempering_ess,
+            seed,
+        }
+        .config()
+    }
+
     /// Mean over runs of one (scenario, model, filter) combination,
     /// printing each run's row.
     fn run(
@@ -329,14 +346,7 @@ impl Evaluator {
                 ),
                 sigma: s.sigma,
             };
-            let config = FilterArgs {
-                particles: self.particles,
-                similarity_sigma,
-                multinomial_every_step: multinomial,
-                tempering_ess: self.tempering_ess,
-                seed: run + 1,
-            }
-            .config()?;
+            let config = self.filter(similarity_sigma, multinomial, run + 1)?;
             let steps = run_frames(
                 model,
                 &db,
@@ -420,16 +430,6 @@ pub fn run(a: EvalArgs) -> Result<()> {
         "--sigma-scale must be a positive number, got {}",
         a.sigma_scale
     );
-    // Every run's settings but σ and the seed, refused before any database
-    // is built.
-    FilterArgs {
-        particles: a.particles,
-        similarity_sigma: a.similarity_sigma,
-        multinomial_every_step: false,
-        tempering_ess: a.tempering_ess,
-        seed: 0,
-    }
-    .config()?;
     let ev = Evaluator {
         out: a.out.clone(),
         runs: a.runs.max(1),
@@ -440,6 +440,8 @@ pub fn run(a: EvalArgs) -> Result<()> {
         tempering_ess: a.tempering_ess,
         tile_stride: a.tile_stride.unwrap_or(TileGrid::DEFAULT_TILE_SIDE),
     };
+    // Bad settings are refused before any database is built.
+    ev.filter(ev.similarity_sigma, false, 0)?;
     let main = load_model(&model_or_default(&a.model, "synthetic-small.safetensors"))?;
     if a.experiment == Experiment::Retrieval {
         return retrieval(&a, &main, ev.tile_stride);
