@@ -531,8 +531,9 @@ fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
             models.push((name.to_string(), load_model(&p)?));
         }
     }
+    let top = (grid.len() as f64 * 0.01).ceil() as usize;
     println!(
-        "{} city seed {}, {} km: {} tiles of 60 m{} (1% = {} tiles), {} views at 90° FOV; pose-aware tiles at the best of {n}×{n} offsets",
+        "{} city seed {}, {} km: {} tiles of 60 m{} (1% = {top} tile{}), {} views at 90° FOV; pose-aware tiles at the best of {n}×{n} offsets",
         format!("{:?}", a.retrieval_style).to_lowercase(),
         a.retrieval_seed,
         a.retrieval_size_km,
@@ -542,7 +543,7 @@ fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
         } else {
             format!(" every {stride} m")
         },
-        (grid.len() as f64 * 0.01).ceil(),
+        if top == 1 { "" } else { "s" },
         a.queries,
         n = a.retrieval_offsets
     );

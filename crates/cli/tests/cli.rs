@@ -132,8 +132,8 @@ fn eval_retrieval_says_which_grid_it_measured_on() {
     let dir = out.path().to_str().unwrap();
     let small = ["--retrieval-size-km", "0.3", "--queries", "3", "--out", dir];
     for (stride, header) in [
-        (None, "25 tiles of 60 m (1% = 1 tiles)"),
-        (Some("30"), "100 tiles of 60 m every 30 m (1% = 1 tiles)"),
+        (None, "25 tiles of 60 m (1% = 1 tile)"),
+        (Some("30"), "100 tiles of 60 m every 30 m (1% = 1 tile)"),
     ] {
         let mut args = vec!["eval", "retrieval"];
         args.extend(small);
