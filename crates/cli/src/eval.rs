@@ -531,7 +531,7 @@ fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
             models.push((name.to_string(), load_model(&p)?));
         }
     }
-    let top = (grid.len() as f64 * 0.01).ceil() as usize;
+    let top = rewag_train::eval::top_one_percent(grid.len());
     println!(
         "{} city seed {}, {} km: {} tiles of 60 m{} (1% = {top} tile{}), {} views at 90° FOV; pose-aware tiles at the best of {n}×{n} offsets",
         format!("{:?}", a.retrieval_style).to_lowercase(),

@@ -74,6 +74,11 @@ pub fn tile_descriptors(
     out
 }
 
+/// How many of `tiles` candidates make their top 1% (at least one).
+pub fn top_one_percent(tiles: usize) -> usize {
+    ((tiles as f64) * 0.01).ceil().max(1.0) as usize
+}
+
 /// The side of the offset grid of the retrieval protocol (3 × 3).
 pub const ISSUE_OFFSETS: usize = 3;
 
@@ -110,7 +115,7 @@ pub fn recall(
     let mut by_centre = [[0usize; 2]; 2];
     let mut gap2 = 0.0f64;
     let mut beaten = 0.0f64;
-    let top_pct = ((n as f64) * 0.01).ceil().max(1.0) as usize;
+    let top_pct = top_one_percent(n);
     let (lo, hi) = grid.bounds();
     let reach = (grid.stride() / grid.tile_side()) as f32;
     let offsets: Vec<f32> = cell_centres(offsets_per_axis)
@@ -196,7 +201,17 @@ pub fn recall(
 
 #[cfg(test)]
 mod tests {
-    use super::cell_centres;
+    use super::{cell_centres, top_one_percent};
+
+    #[test]
+    fn top_one_percent_by_hand() {
+        // The held-out city's 1,156 tiles: 11.56 → 12; never none.
+        assert_eq!(top_one_percent(1156), 12);
+        assert_eq!(top_one_percent(4489), 45);
+        assert_eq!(top_one_percent(100), 1);
+        assert_eq!(top_one_percent(25), 1);
+        assert_eq!(top_one_percent(0), 1);
+    }
 
     #[test]
     fn cell_centres_by_hand() {

@@ -53,12 +53,12 @@ fn spread(cfg: &TrainConfig, source: &ExampleSource, step: usize) -> f64 {
     range(&xs).max(range(&ys))
 }
 
-/// Largest minus smallest value.
 /// A tensor's values, row-major.
 fn values<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
     t.into_data().convert::<f32>().try_to_vec::<f32>().unwrap()
 }
 
+/// Largest minus smallest value.
 fn range(v: &[f64]) -> f64 {
     v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
 }
