@@ -440,8 +440,11 @@ pub fn run(a: EvalArgs) -> Result<()> {
         tempering_ess: a.tempering_ess,
         tile_stride: a.tile_stride.unwrap_or(TileGrid::DEFAULT_TILE_SIDE),
     };
-    // Bad settings are refused before any database is built.
-    ev.filter(ev.similarity_sigma, false, 0)?;
+    // Bad filter settings are refused before any database is built (retrieval
+    // runs no filter, so it has none to refuse).
+    if a.experiment != Experiment::Retrieval {
+        ev.filter(ev.similarity_sigma, false, 0)?;
+    }
     let main = load_model(&model_or_default(&a.model, "synthetic-small.safetensors"))?;
     if a.experiment == Experiment::Retrieval {
         return retrieval(&a, &main, ev.tile_stride);
@@ -533,7 +536,7 @@ fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
     }
     let top = rewag_train::eval::top_one_percent(grid.len());
     println!(
-        "{} city seed {}, {} km: {} tiles of 60 m{} (1% = {top} tile{}), {} views at 90° FOV; pose-aware tiles at the best of {n}×{n} offsets",
+        "{} city seed {}, {} km: {} tiles of 60 m{} (1% = {top} tile{}), {} view{} at 90° FOV; pose-aware tiles at the best of {n}×{n} offsets",
         format!("{:?}", a.retrieval_style).to_lowercase(),
         a.retrieval_seed,
         a.retrieval_size_km,
@@ -545,6 +548,7 @@ fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
         },
         if top == 1 { "" } else { "s" },
         a.queries,
+        if a.queries == 1 { "" } else { "s" },
         n = a.retrieval_offsets
     );
     println!(

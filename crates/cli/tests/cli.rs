@@ -130,9 +130,20 @@ fn world_writes_every_product_and_is_reproducible() {
 fn eval_retrieval_says_which_grid_it_measured_on() {
     let out = tempfile::tempdir().unwrap();
     let dir = out.path().to_str().unwrap();
-    let small = ["--retrieval-size-km", "0.3", "--queries", "3", "--out", dir];
+    // Retrieval runs no filter, so a filter setting that `eval c1` would
+    // refuse (no particles) is no reason to refuse it.
+    let small = [
+        "--retrieval-size-km",
+        "0.3",
+        "--queries",
+        "3",
+        "--out",
+        dir,
+        "--particles",
+        "0",
+    ];
     for (stride, header) in [
-        (None, "25 tiles of 60 m (1% = 1 tile)"),
+        (None, "25 tiles of 60 m (1% = 1 tile), 3 views"),
         (Some("30"), "100 tiles of 60 m every 30 m (1% = 1 tile)"),
     ] {
         let mut args = vec!["eval", "retrieval"];
