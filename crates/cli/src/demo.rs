@@ -50,9 +50,10 @@ pub struct DemoArgs {
     /// Number of particles.
     #[arg(long, default_value_t = 30_000)]
     particles: usize,
-    /// σ of the Gaussian similarity model.
-    #[arg(long, default_value_t = 0.1)]
-    similarity_sigma: f64,
+    /// σ of the Gaussian similarity model; by default the model's own
+    /// (`rewag calibrate --write`), or else the paper's 0.1.
+    #[arg(long)]
+    similarity_sigma: Option<f64>,
 }
 
 pub fn run(a: DemoArgs) -> Result<()> {
@@ -61,15 +62,19 @@ pub fn run(a: DemoArgs) -> Result<()> {
         .model
         .clone()
         .unwrap_or_else(|| default_model("synthetic-small.safetensors"));
-    let config = crate::localize::FilterArgs {
+    let filter = crate::localize::FilterArgs {
         particles: a.particles,
         similarity_sigma: a.similarity_sigma,
         multinomial_every_step: false,
         tempering_ess: None,
         seed: a.seed,
-    }
-    .config()?;
+    };
+    filter.config(None)?;
     let model = load_model(&model_path)?;
+    let config = filter.config(model.similarity_sigma)?;
+    let (sigma, from) =
+        crate::localize::similarity_sigma(a.similarity_sigma, model.similarity_sigma);
+    eprintln!("similarity σ = {sigma} ({from})");
     let city = City::new(CityConfig {
         seed: a.seed,
         style: Style::Grid,

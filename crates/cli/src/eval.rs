@@ -61,9 +61,10 @@ pub struct EvalArgs {
     /// Number of particles.
     #[arg(long, default_value_t = 30_000)]
     particles: usize,
-    /// σ of the Gaussian similarity model.
-    #[arg(long, default_value_t = 0.1)]
-    similarity_sigma: f64,
+    /// σ of the Gaussian similarity model, for every model; by default each
+    /// model's own (`rewag calibrate --write`), or else the paper's 0.1.
+    #[arg(long)]
+    similarity_sigma: Option<f64>,
     /// Instead of one σ for every model, each model's own: the RMS gap
     /// between the best tile's score and the true tile's at the true pose,
     /// over 500 views of the held-out validation city (organic, seed 202)
@@ -182,7 +183,8 @@ struct Evaluator {
     out: PathBuf,
     runs: u64,
     particles: usize,
-    similarity_sigma: f64,
+    /// The σ asked for (`None`: each model's own, or the paper's).
+    similarity_sigma: Option<f64>,
     calibrate_sigma: bool,
     sigma_scale: f64,
     tempering_ess: Option<f64>,
@@ -244,17 +246,25 @@ impl HeldOutCity {
 }
 
 /// A model's measurement noise in similarity units (see
-/// `EvalArgs::calibrate_sigma`), measured on the validation city with the
-/// tile stride of the database it will be used with.
-fn calibrated_sigma(model: &Model, s: &Scenario, stride: f64) -> Result<f64> {
+/// `EvalArgs::calibrate_sigma`): the RMS gap between the best tile's score
+/// and the true tile's at the true pose, over `views` road views of the
+/// validation city (organic, seed 202, 2 km; no test city) at `fov` and
+/// `condition`, on its tiles centred every `stride` metres — the stride of
+/// the database the σ will be used with.
+pub(crate) fn measurement_noise(
+    model: &Model,
+    (fov, condition): (f64, Condition),
+    stride: f64,
+    views: usize,
+) -> Result<f64> {
     let val = HeldOutCity::new(202, Style::Organic, 2000.0, stride)?;
     let tiles = val.tiles(model);
     Ok(val
         .recall(
             model,
             &tiles,
-            500,
-            (s.fov, s.condition, rewag_train::eval::ISSUE_OFFSETS),
+            views,
+            (fov, condition, rewag_train::eval::ISSUE_OFFSETS),
             202,
         )
         .gap)
@@ -270,12 +280,12 @@ impl Evaluator {
     ) -> Result<LocalizerConfig> {
         FilterArgs {
             particles: self.particles,
-            similarity_sigma,
+            similarity_sigma: Some(similarity_sigma),
             multinomial_every_step: multinomial,
             tempering_ess: self.tempering_ess,
             seed,
         }
-        .config()
+        .config(None)
     }
 
     /// Mean over runs of one (scenario, model, filter) combination,
@@ -312,7 +322,7 @@ impl Evaluator {
             64,
         )?;
         let similarity_sigma = if self.calibrate_sigma {
-            let noise = calibrated_sigma(model, s, self.tile_stride)?;
+            let noise = measurement_noise(model, (s.fov, s.condition), self.tile_stride, 500)?;
             let sigma = self.sigma_scale * noise;
             eprintln!(
                 "{name}: σ = {} × the calibrated noise {noise:.3} = {sigma:.3}",
@@ -320,7 +330,10 @@ impl Evaluator {
             );
             sigma
         } else {
-            self.similarity_sigma
+            let (sigma, from) =
+                crate::localize::similarity_sigma(self.similarity_sigma, model.similarity_sigma);
+            eprintln!("{name}: σ = {sigma} ({from})");
+            sigma
         };
         let mut rows = Vec::new();
         for run in 0..self.runs {
@@ -443,7 +456,8 @@ pub fn run(a: EvalArgs) -> Result<()> {
     // Bad filter settings are refused before any database is built (retrieval
     // runs no filter, so it has none to refuse).
     if a.experiment != Experiment::Retrieval {
-        ev.filter(ev.similarity_sigma, false, 0)?;
+        let (sigma, _) = crate::localize::similarity_sigma(ev.similarity_sigma, None);
+        ev.filter(sigma, false, 0)?;
     }
     let main = load_model(&model_or_default(&a.model, "synthetic-small.safetensors"))?;
     if a.experiment == Experiment::Retrieval {

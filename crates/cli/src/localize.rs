@@ -128,9 +128,11 @@ pub struct FilterArgs {
     /// Number of particles.
     #[arg(long, default_value_t = 30_000)]
     pub particles: usize,
-    /// σ of the Gaussian similarity model (relative to the best particle).
-    #[arg(long, default_value_t = 0.1)]
-    pub similarity_sigma: f64,
+    /// σ of the Gaussian similarity model (relative to the best particle);
+    /// by default the model's own (`rewag calibrate --write`), or else the
+    /// paper's 0.1.
+    #[arg(long)]
+    pub similarity_sigma: Option<f64>,
     /// Resample with multinomial every step instead of systematic when ESS
     /// falls below 98% (the ablation).
     #[arg(long)]
@@ -145,10 +147,24 @@ pub struct FilterArgs {
     pub seed: u64,
 }
 
+/// The paper's σ of the similarity model: for a model that carries none.
+pub const PAPER_SIMILARITY_SIGMA: f64 = 0.1;
+
+/// The similarity σ a run uses — the one asked for, else the model's own,
+/// else the paper's — and where it came from, for the log.
+pub fn similarity_sigma(asked: Option<f64>, model: Option<f64>) -> (f64, &'static str) {
+    match (asked, model) {
+        (Some(s), _) => (s, "--similarity-sigma"),
+        (None, Some(s)) => (s, "the model's own, from `rewag calibrate`"),
+        (None, None) => (PAPER_SIMILARITY_SIGMA, "the paper's default"),
+    }
+}
+
 impl FilterArgs {
-    /// The localizer's settings, checked (so a bad flag is refused before
-    /// a database is built or a model loaded).
-    pub fn config(&self) -> Result<LocalizerConfig> {
+    /// The localizer's settings for a model carrying the σ `model_sigma`
+    /// (if any), checked: called with `None` before a database is built or
+    /// a model loaded, so that a bad flag is refused first.
+    pub fn config(&self, model_sigma: Option<f64>) -> Result<LocalizerConfig> {
         let mut filter = FilterConfig {
             particles: self.particles,
             seed: self.seed,
@@ -164,7 +180,7 @@ impl FilterArgs {
         let config = LocalizerConfig {
             filter,
             similarity: SimilarityModel::Gaussian {
-                sigma: self.similarity_sigma,
+                sigma: similarity_sigma(self.similarity_sigma, model_sigma).0,
             },
         };
         config
@@ -403,8 +419,11 @@ pub fn localize_and_write(
 }
 
 pub fn run(a: LocalizeArgs) -> Result<()> {
-    let config = a.filter.config()?;
+    a.filter.config(None)?;
     let model = load_model(&a.model)?;
+    let config = a.filter.config(model.similarity_sigma)?;
+    let (sigma, from) = similarity_sigma(a.filter.similarity_sigma, model.similarity_sigma);
+    eprintln!("similarity σ = {sigma} ({from})");
     let db = Database::open(&a.db)?;
     db.check_model(&model)?;
     let grid = *db.grid();

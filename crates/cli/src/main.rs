@@ -4,6 +4,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod calibrate;
 mod db;
 mod demo;
 mod eval;
@@ -50,6 +51,9 @@ enum Command {
     Demo(demo::DemoArgs),
     /// The paper's experiments on synthetic cities, as tables.
     Eval(eval::EvalArgs),
+    /// Measure a model's noise on held-out views and store the similarity σ
+    /// it calls for in the model file (used by demo, localize and eval).
+    Calibrate(calibrate::CalibrateArgs),
     /// Measure whole pipelines: medians, and ratios against a reference run
     /// in the same process.
     Bench(bench::BenchArgs),
@@ -65,6 +69,7 @@ fn main() -> Result<()> {
         Command::Localize(a) => localize::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Calibrate(a) => calibrate::run(a),
         Command::Bench(a) => bench::run(a),
     }
 }

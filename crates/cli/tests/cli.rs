@@ -15,7 +15,16 @@ fn help_lists_every_subcommand() {
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     for cmd in [
-        "grid", "locate", "world", "train", "build-db", "localize", "demo", "eval", "bench",
+        "grid",
+        "locate",
+        "world",
+        "train",
+        "build-db",
+        "localize",
+        "demo",
+        "eval",
+        "calibrate",
+        "bench",
     ] {
         assert!(
             text.lines().any(|l| l.trim_start().starts_with(cmd)),
@@ -200,4 +209,70 @@ fn bad_filter_settings_are_refused_before_any_database_is_built() {
         let written: Vec<_> = std::fs::read_dir(out.path()).unwrap().collect();
         assert!(written.is_empty(), "{args:?} wrote {written:?}");
     }
+}
+
+#[test]
+fn calibrate_writes_a_sigma_that_the_demo_then_uses() {
+    let out = tempfile::tempdir().unwrap();
+    let dir = out.path().to_str().unwrap();
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../models/synthetic-small.safetensors");
+    let model = out.path().join("m.safetensors");
+    std::fs::copy(&shipped, &model).unwrap();
+    let m = model.to_str().unwrap();
+
+    let o = rewag(&["calibrate", "--model", m, "--views", "40", "--write"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let written: f64 = text
+        .lines()
+        .find_map(|l| l.strip_prefix("wrote σ = "))
+        .and_then(|l| l.split_whitespace().next())
+        .unwrap_or_else(|| panic!("no σ written: {text}"))
+        .parse()
+        .unwrap();
+    assert!(written > 0.0 && written < 2.0, "{written}");
+    let device = burn::tensor::Device::flex();
+    let back = rewag_net::Model::load(&model, None, &device).unwrap();
+    assert_eq!(back.similarity_sigma, Some(written));
+    // The weights are untouched: the same hash, so its databases stay valid.
+    let original = rewag_net::Model::load(&shipped, None, &device).unwrap();
+    assert_eq!(back.hash(), original.hash());
+    assert_eq!(original.similarity_sigma, None);
+
+    // The demo takes the model's σ unless told otherwise.
+    let demo = |extra: &[&str]| {
+        let mut args = vec![
+            "demo",
+            "--model",
+            m,
+            "--size-km",
+            "1",
+            "--frames",
+            "3",
+            "--particles",
+            "500",
+            "--out",
+            dir,
+        ];
+        args.extend(extra);
+        let o = rewag(&args);
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(o.status.success(), "{err}");
+        err
+    };
+    let own = demo(&[]);
+    assert!(
+        own.contains(&format!("similarity σ = {written} (the model's own")),
+        "{own}"
+    );
+    let asked = demo(&["--similarity-sigma", "0.2"]);
+    assert!(
+        asked.contains("similarity σ = 0.2 (--similarity-sigma)"),
+        "{asked}"
+    );
 }

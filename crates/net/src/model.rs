@@ -22,6 +22,11 @@ pub struct Model {
     pub config: NetConfig,
     pub net: Siamese,
     pub device: Device,
+    /// The σ of the filter's similarity likelihood that this model's scores
+    /// call for, once measured (`rewag calibrate`): how to use the weights,
+    /// not part of them, so outside the content hash — calibrating a model
+    /// leaves its databases valid.
+    pub similarity_sigma: Option<f64>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -40,6 +45,8 @@ pub enum ModelError {
         file: String,
         asked: String,
     },
+    #[error("{path}: `{SIGMA_KEY}` is {value:?}, not a positive number")]
+    BadSigma { path: String, value: String },
     #[error(
         "{path}: content hash {found} differs from the recorded {recorded}: the file is damaged"
     )]
@@ -59,6 +66,7 @@ pub struct GroundFrame {
 
 const CONFIG_KEY: &str = "rewag.config";
 const HASH_KEY: &str = "rewag.hash";
+const SIGMA_KEY: &str = "rewag.similarity_sigma";
 
 fn flat<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()
@@ -85,6 +93,7 @@ impl Model {
             config,
             net,
             device: device.clone(),
+            similarity_sigma: None,
         })
     }
 
@@ -218,13 +227,17 @@ impl Model {
             .content_hash(&serde_json::to_string(&self.config).expect("config serializes"))
     }
 
-    /// Saves as safetensors with the architecture and hash in the metadata.
+    /// Saves as safetensors with the architecture, the hash and (when
+    /// measured) the similarity σ in the metadata.
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
         let mut t = self.tensors();
         let config = serde_json::to_string(&self.config).expect("config serializes");
         let hash = t.content_hash(&config);
         t.metadata.insert(CONFIG_KEY.into(), config);
         t.metadata.insert(HASH_KEY.into(), hash);
+        if let Some(sigma) = self.similarity_sigma {
+            t.metadata.insert(SIGMA_KEY.into(), sigma.to_string());
+        }
         Ok(t.write(path)?)
     }
 
@@ -263,7 +276,20 @@ impl Model {
                 });
             }
         }
+        let similarity_sigma = match t.metadata.get(SIGMA_KEY) {
+            None => None,
+            Some(v) => match v.parse::<f64>() {
+                Ok(sigma) if sigma.is_finite() && sigma > 0.0 => Some(sigma),
+                _ => {
+                    return Err(ModelError::BadSigma {
+                        path: p,
+                        value: v.clone(),
+                    });
+                }
+            },
+        };
         let mut model = Self::new(config, device, 0)?;
+        model.similarity_sigma = similarity_sigma;
         model.net.sat_backbone.load("sat.", &t, device)?;
         model.net.ground_backbone.load("ground.", &t, device)?;
         model.net.sat_head.load("sat.head.", &t, device)?;

@@ -70,3 +70,40 @@ fn save_load_round_trip_and_refusals() {
     let err = Model::load(&junk, None, &device).unwrap_err().to_string();
     assert!(err.contains("junk.safetensors"), "{err}");
 }
+
+#[test]
+fn a_measured_similarity_sigma_travels_with_the_model_outside_its_hash() {
+    let device = Device::flex();
+    let dir = tempfile::tempdir().unwrap();
+    let (plain, calibrated) = (dir.path().join("a"), dir.path().join("b"));
+    let mut model = Model::new(small(), &device, 4).unwrap();
+    model.save(&plain).unwrap();
+    assert_eq!(
+        Model::load(&plain, None, &device).unwrap().similarity_sigma,
+        None
+    );
+
+    model.similarity_sigma = Some(0.306);
+    model.save(&calibrated).unwrap();
+    let back = Model::load(&calibrated, None, &device).unwrap();
+    assert_eq!(back.similarity_sigma, Some(0.306));
+    // The same weights, the same hash: databases built before stay valid.
+    assert_eq!(
+        back.hash(),
+        Model::load(&plain, None, &device).unwrap().hash()
+    );
+
+    // A σ that is no positive number is refused, naming the file and key.
+    for value in ["-0.1", "0", "NaN", "inf", "wide"] {
+        let mut t = rewag_net::weights::NamedTensors::read(&calibrated).unwrap();
+        t.metadata
+            .insert("rewag.similarity_sigma".into(), value.into());
+        let bad = dir.path().join("bad.safetensors");
+        t.write(&bad).unwrap();
+        let err = Model::load(&bad, None, &device).unwrap_err().to_string();
+        assert!(
+            err.contains("bad.safetensors") && err.contains("rewag.similarity_sigma"),
+            "{value}: {err}"
+        );
+    }
+}

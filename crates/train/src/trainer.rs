@@ -277,6 +277,7 @@ fn inference_copy(model: &Model) -> Model {
         config: model.config.clone(),
         net: model.net.clone(),
         device: Device::flex(),
+        similarity_sigma: model.similarity_sigma,
     }
 }
 

@@ -1,0 +1,81 @@
+//! `rewag calibrate`: measure a model's noise and store the σ its scores
+//! call for in the model file, where `demo`, `localize` and `eval` find it.
+
+use crate::db::load_model;
+use anyhow::{ensure, Context, Result};
+use clap::Args;
+use rewag_geo::TileGrid;
+use rewag_world::Condition;
+use std::path::PathBuf;
+
+#[derive(Args, Debug)]
+pub struct CalibrateArgs {
+    /// The model file.
+    #[arg(long)]
+    model: PathBuf,
+    /// Camera field of view of the frames it will localize, degrees.
+    #[arg(long, default_value_t = 90.0)]
+    fov: f64,
+    /// Lighting of those frames: sunny, overcast or dusk.
+    #[arg(long, default_value = "sunny")]
+    condition: Condition,
+    /// Metres between tile centres of the databases it will be used with
+    /// (60: the paper's non-overlapping grid; 30: `build-db --tile-stride 30`).
+    #[arg(long, default_value_t = TileGrid::DEFAULT_TILE_SIDE)]
+    tile_stride: f64,
+    /// σ is this multiple of the measured noise. Consecutive frames see
+    /// much the same scene, so their errors are not independent; 2 is the
+    /// rule the README's evaluations use for every model.
+    #[arg(long, default_value_t = 2.0)]
+    sigma_scale: f64,
+    /// Validation views to measure the noise on.
+    #[arg(long, default_value_t = 500)]
+    views: usize,
+    /// Store σ in the model file (its weights and hash unchanged, so its
+    /// databases stay valid); without it, only print.
+    #[arg(long)]
+    write: bool,
+}
+
+pub fn run(a: CalibrateArgs) -> Result<()> {
+    ensure!(
+        a.sigma_scale.is_finite() && a.sigma_scale > 0.0,
+        "--sigma-scale must be a positive number, got {}",
+        a.sigma_scale
+    );
+    ensure!(
+        (1.0..=180.0).contains(&a.fov),
+        "--fov must be in 1…180 degrees, got {}",
+        a.fov
+    );
+    ensure!(a.views > 0, "--views must be at least 1");
+    let mut model = load_model(&a.model)?;
+    eprintln!(
+        "measuring on {} views of the validation city (organic, seed 202), {}° FOV, {:?}, tiles every {} m …",
+        a.views, a.fov, a.condition, a.tile_stride
+    );
+    let noise =
+        crate::eval::measurement_noise(&model, (a.fov, a.condition), a.tile_stride, a.views)?;
+    ensure!(
+        noise.is_finite() && noise > 0.0,
+        "the measured noise is {noise}: the model ranks the true tile first on every view, \
+         so there is nothing to calibrate a σ on"
+    );
+    let sigma = a.sigma_scale * noise;
+    println!(
+        "noise {noise:.4}, σ = {} × noise = {sigma:.4}",
+        a.sigma_scale
+    );
+    if let Some(old) = model.similarity_sigma {
+        println!("the file carries σ = {old}");
+    }
+    if a.write {
+        // Rounded to what was printed: the file says what the user saw.
+        model.similarity_sigma = Some((sigma * 1e4).round() / 1e4);
+        model
+            .save(&a.model)
+            .with_context(|| format!("writing σ into {}", a.model.display()))?;
+        println!("wrote σ = {sigma:.4} into {}", a.model.display());
+    }
+    Ok(())
+}
