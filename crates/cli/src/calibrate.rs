@@ -71,11 +71,12 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
     }
     if a.write {
         // Rounded to what was printed: the file says what the user saw.
-        model.similarity_sigma = Some((sigma * 1e4).round() / 1e4);
+        let stored = (sigma * 1e4).round() / 1e4;
+        model.similarity_sigma = Some(stored);
         model
             .save(&a.model)
             .with_context(|| format!("writing σ into {}", a.model.display()))?;
-        println!("wrote σ = {sigma:.4} into {}", a.model.display());
+        println!("wrote σ = {stored} into {}", a.model.display());
     }
     Ok(())
 }

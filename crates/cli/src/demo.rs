@@ -71,10 +71,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     };
     filter.config(None)?;
     let model = load_model(&model_path)?;
-    let config = filter.config(model.similarity_sigma)?;
-    let (sigma, from) =
-        crate::localize::similarity_sigma(a.similarity_sigma, model.similarity_sigma);
-    eprintln!("similarity σ = {sigma} ({from})");
+    let config = filter.config_for(&model)?;
     let city = City::new(CityConfig {
         seed: a.seed,
         style: Style::Grid,

@@ -147,16 +147,13 @@ pub struct FilterArgs {
     pub seed: u64,
 }
 
-/// The paper's σ of the similarity model: for a model that carries none.
-pub const PAPER_SIMILARITY_SIGMA: f64 = 0.1;
-
 /// The similarity σ a run uses — the one asked for, else the model's own,
 /// else the paper's — and where it came from, for the log.
 pub fn similarity_sigma(asked: Option<f64>, model: Option<f64>) -> (f64, &'static str) {
     match (asked, model) {
         (Some(s), _) => (s, "--similarity-sigma"),
         (None, Some(s)) => (s, "the model's own, from `rewag calibrate`"),
-        (None, None) => (PAPER_SIMILARITY_SIGMA, "the paper's default"),
+        (None, None) => (SimilarityModel::PAPER_SIGMA, "the paper's default"),
     }
 }
 
@@ -187,6 +184,13 @@ impl FilterArgs {
             .validate()
             .context("--particles / --similarity-sigma / --tempering-ess")?;
         Ok(config)
+    }
+
+    /// [`Self::config`] for `model`, saying on stderr which σ it uses.
+    pub fn config_for(&self, model: &Model) -> Result<LocalizerConfig> {
+        let (sigma, from) = similarity_sigma(self.similarity_sigma, model.similarity_sigma);
+        eprintln!("similarity σ = {sigma} ({from})");
+        self.config(model.similarity_sigma)
     }
 }
 
@@ -421,9 +425,7 @@ pub fn localize_and_write(
 pub fn run(a: LocalizeArgs) -> Result<()> {
     a.filter.config(None)?;
     let model = load_model(&a.model)?;
-    let config = a.filter.config(model.similarity_sigma)?;
-    let (sigma, from) = similarity_sigma(a.filter.similarity_sigma, model.similarity_sigma);
-    eprintln!("similarity σ = {sigma} ({from})");
+    let config = a.filter.config_for(&model)?;
     let db = Database::open(&a.db)?;
     db.check_model(&model)?;
     let grid = *db.grid();

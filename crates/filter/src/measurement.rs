@@ -23,11 +23,16 @@ pub enum SimilarityModel {
 
 impl Default for SimilarityModel {
     fn default() -> Self {
-        Self::Gaussian { sigma: 0.1 }
+        Self::Gaussian {
+            sigma: Self::PAPER_SIGMA,
+        }
     }
 }
 
 impl SimilarityModel {
+    /// The paper's σ of the Gaussian model, the default.
+    pub const PAPER_SIGMA: f64 = 0.1;
+
     /// Refuses a σ or λ that would make every likelihood NaN or flat
     /// (zero, negative, NaN or infinite).
     pub fn validate(&self) -> Result<(), FilterError> {

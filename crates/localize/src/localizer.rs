@@ -14,21 +14,12 @@ use rewag_net::{preprocess, Model};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LocalizerConfig {
     pub filter: FilterConfig,
     /// Similarity → likelihood (paper: Gaussian, σ = 0.1).
     pub similarity: SimilarityModel,
-}
-
-impl Default for LocalizerConfig {
-    fn default() -> Self {
-        Self {
-            filter: FilterConfig::default(),
-            similarity: SimilarityModel::Gaussian { sigma: 0.1 },
-        }
-    }
 }
 
 impl LocalizerConfig {
