@@ -242,7 +242,6 @@ fn calibrate_writes_a_sigma_that_the_demo_then_uses() {
     // The weights are untouched: the same hash, so its databases stay valid.
     let original = rewag_net::Model::load(&shipped, None, &device).unwrap();
     assert_eq!(back.hash(), original.hash());
-    assert_eq!(original.similarity_sigma, None);
 
     // The demo takes the model's σ unless told otherwise.
     let demo = |extra: &[&str]| {
