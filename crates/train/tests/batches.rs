@@ -211,13 +211,17 @@ fn wrong_offset_negatives_teach_the_offset_input() {
 /// Best-offset negatives: each is the best of one offset per cell of a
 /// 3 × 3 grid over the tile, so it lies between the best cell's worst
 /// score and the tile's best score (both found here on a dense grid
-/// through the exact shortcut, independently of `scores`). The shipped
-/// pose-aware model, whose scores do vary with the offset.
+/// through the exact shortcut, independently of `scores`). The lower bound
+/// says something only for a model whose scores vary with the offset: the
+/// no-Fancy-PCA ablation, pose-aware and of the earlier recipe (its scores
+/// span 0.12–0.34 over a tile). The shipped model, trained with best-offset
+/// negatives, has learnt to ignore the offset (spans of 3·10⁻⁵–2·10⁻⁴), and an
+/// untrained one has not learnt to use it (10⁻⁶).
 #[test]
 fn best_offset_negatives_take_the_best_cell() {
     use rewag_net::{preprocess, shortcut::FrameScorer};
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../models/synthetic-small.safetensors");
+        .join("../../models/synthetic-small-nopca.safetensors");
     let model = Model::load(&path, None, &Device::flex())
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let city = city();
