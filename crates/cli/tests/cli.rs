@@ -217,8 +217,18 @@ fn calibrate_writes_a_sigma_that_the_demo_then_uses() {
     let dir = out.path().to_str().unwrap();
     let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../models/synthetic-small.safetensors");
+    // The shipped weights without their stored σ: calibrate must add one.
+    let device = burn::tensor::Device::flex();
+    let mut original = rewag_net::Model::load(&shipped, None, &device).unwrap();
+    original.similarity_sigma = None;
     let model = out.path().join("m.safetensors");
-    std::fs::copy(&shipped, &model).unwrap();
+    original.save(&model).unwrap();
+    assert_eq!(
+        rewag_net::Model::load(&model, None, &device)
+            .unwrap()
+            .similarity_sigma,
+        None
+    );
     let m = model.to_str().unwrap();
 
     let o = rewag(&["calibrate", "--model", m, "--views", "40", "--write"]);
@@ -236,11 +246,9 @@ fn calibrate_writes_a_sigma_that_the_demo_then_uses() {
         .parse()
         .unwrap();
     assert!(written > 0.0 && written < 2.0, "{written}");
-    let device = burn::tensor::Device::flex();
     let back = rewag_net::Model::load(&model, None, &device).unwrap();
     assert_eq!(back.similarity_sigma, Some(written));
     // The weights are untouched: the same hash, so its databases stay valid.
-    let original = rewag_net::Model::load(&shipped, None, &device).unwrap();
     assert_eq!(back.hash(), original.hash());
 
     // The demo takes the model's σ unless told otherwise.
