@@ -453,16 +453,14 @@ pub fn run(a: EvalArgs) -> Result<()> {
         tempering_ess: a.tempering_ess,
         tile_stride: a.tile_stride.unwrap_or(TileGrid::DEFAULT_TILE_SIDE),
     };
-    // Bad filter settings are refused before any database is built (retrieval
-    // runs no filter, so it has none to refuse).
-    if a.experiment != Experiment::Retrieval {
-        let (sigma, _) = crate::localize::similarity_sigma(ev.similarity_sigma, None);
-        ev.filter(sigma, false, 0)?;
-    }
     let main = load_model(&model_or_default(&a.model, "synthetic-small.safetensors"))?;
+    // Retrieval runs no filter; every other experiment refuses bad filter
+    // settings before any database is built.
     if a.experiment == Experiment::Retrieval {
         return retrieval(&a, &main, ev.tile_stride);
     }
+    let (sigma, _) = crate::localize::similarity_sigma(ev.similarity_sigma, None);
+    ev.filter(sigma, false, 0)?;
     println!("{}", output::table_header());
     match a.experiment {
         Experiment::C1 => {

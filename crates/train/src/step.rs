@@ -10,7 +10,13 @@ use rewag_net::{preprocess, Model};
 /// Which loss a step uses (the paper: triplet first, then trinomial).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Loss {
-    Triplet { alpha: f64 },
+    /// Soft-margin triplet; with `semi_positives`, each semi-positive tile
+    /// (at the pose's true offset in it) is a second positive beside the
+    /// centred one.
+    Triplet {
+        alpha: f64,
+        semi_positives: bool,
+    },
     Trinomial(Trinomial),
 }
 
@@ -241,7 +247,21 @@ pub fn loss(
 ) -> Tensor<1> {
     let s = scores(model, batch, anywhere, negatives, rng);
     match which {
-        Loss::Triplet { alpha } => soft_margin_triplet(s.pos, s.neg, s.valid, alpha),
+        Loss::Triplet {
+            alpha,
+            semi_positives: false,
+        } => soft_margin_triplet(s.pos, s.neg, s.valid, alpha),
+        // The negatives of an anchor do not contain its pose whichever tile
+        // is its positive, so the semi-positive shares them.
+        Loss::Triplet {
+            alpha,
+            semi_positives: true,
+        } => soft_margin_triplet(
+            Tensor::cat(vec![s.pos, s.semi], 0),
+            Tensor::cat(vec![s.neg.clone(), s.neg], 0),
+            Tensor::cat(vec![s.valid.clone(), s.valid], 0),
+            alpha,
+        ),
         Loss::Trinomial(t) => t.loss(s.pos, s.semi, s.neg, s.valid),
     }
 }

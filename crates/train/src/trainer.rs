@@ -50,6 +50,15 @@ pub struct TrainConfig {
     /// Score each negative tile at the best of a 3 × 3 grid of offsets
     /// (pose-aware models; see `step::Negatives::best_offset`).
     pub best_offset_negatives: bool,
+    /// In the triplet epochs, also use each semi-positive tile, at the
+    /// pose's true offset in it, as a positive: a database's true tile holds
+    /// the pose anywhere in it, not only within T/4 of its centre, and a
+    /// pose-aware model told the offset can match it there (the paper's
+    /// trinomial loss gives semi-positives their own, lower margin instead).
+    /// (Left out of the serialized config when false, so that checkpoints
+    /// of recipes without it keep their fingerprint.)
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub semi_positive_triplets: bool,
     /// Tiles per batch centred anywhere in its city, road or not, each a
     /// negative for every example (see `pairs::AnywhereTile`); synthetic
     /// cities only. 0: every negative is centred near a road.
@@ -128,6 +137,7 @@ impl Default for TrainConfig {
             batch_area: 0.0,
             wrong_offset_negatives: false,
             best_offset_negatives: false,
+            semi_positive_triplets: false,
             anywhere_negatives: 0,
             learning_rate: 1e-3,
             final_learning_rate: None,
@@ -521,6 +531,7 @@ pub fn train(
         let which = if epoch < cfg.triplet_epochs {
             Loss::Triplet {
                 alpha: cfg.triplet_alpha,
+                semi_positives: cfg.semi_positive_triplets,
             }
         } else {
             Loss::Trinomial(cfg.trinomial)

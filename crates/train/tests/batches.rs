@@ -169,42 +169,121 @@ fn offset_margin(model: &Model, batch: &[Example], seed: u64) -> f32 {
     (0..b).map(|i| pos[i] - neg[i * m + m - 1]).sum::<f32>() / b as f32
 }
 
-#[test]
-fn wrong_offset_negatives_teach_the_offset_input() {
-    use burn::optim::{AdamConfig, GradientsParams};
-    use rewag_train::step::{loss, Loss};
-    let city = city();
-    let cfg = small_pairs();
-    let mut rng = Pcg64Mcg::seed_from_u64(6);
+/// Four examples 250 m apart on the test city's small views.
+fn four_apart() -> Vec<Example> {
     let poses: Vec<_> = (0..4).map(|k| Enu::new(250.0 * k as f64, 0.0)).collect();
-    let batch = examples(&city, &cfg, &poses, &mut rng);
-    let device = Device::flex().autodiff();
-    let mut model = Model::new(NetConfig::tiny(), &device, 3).unwrap();
-    let before = offset_margin(&model, &batch, 1);
+    examples(
+        &city(),
+        &small_pairs(),
+        &poses,
+        &mut Pcg64Mcg::seed_from_u64(6),
+    )
+}
+
+/// `model` after 40 Adam steps (lr 3e-3) of `which` loss on `batch`.
+fn fit(
+    mut model: Model,
+    batch: &[Example],
+    which: rewag_train::step::Loss,
+    negatives: Negatives,
+) -> Model {
+    use burn::optim::{AdamConfig, GradientsParams};
     let mut opt = AdamConfig::new().init();
-    let negatives = Negatives {
-        tile_side: Some(cfg.tile_side),
-        wrong_offset: true,
-        best_offset: false,
-    };
     for step in 0..40 {
-        let l = loss(
+        let l = rewag_train::step::loss(
             &model,
-            &batch,
+            batch,
             &[],
-            Loss::Triplet { alpha: 10.0 },
+            which,
             negatives,
             &mut Pcg64Mcg::seed_from_u64(step),
         );
         let grads = GradientsParams::from_grads(l.backward(), &model.net);
         model.net = opt.step(3e-3, model.net, grads);
     }
+    model
+}
+
+/// A fresh tiny pose-aware model on the autodiff device.
+fn untrained() -> Model {
+    Model::new(NetConfig::tiny(), &Device::flex().autodiff(), 3).unwrap()
+}
+
+const TRIPLET: rewag_train::step::Loss = rewag_train::step::Loss::Triplet {
+    alpha: 10.0,
+    semi_positives: false,
+};
+
+#[test]
+fn wrong_offset_negatives_teach_the_offset_input() {
+    let batch = four_apart();
+    let model = untrained();
+    let before = offset_margin(&model, &batch, 1);
+    let negatives = Negatives {
+        tile_side: Some(60.0),
+        wrong_offset: true,
+        best_offset: false,
+    };
+    let model = fit(model, &batch, TRIPLET, negatives);
     // Scored at wrong offsets it never trained on (another seed).
     let after = offset_margin(&model, &batch, 99);
     eprintln!("positive − wrong-offset similarity: {before:.4} → {after:.4}");
     assert!(
         before.abs() < 0.01 && after > 0.05,
         "positive − wrong-offset similarity: {before:.4} → {after:.4}"
+    );
+}
+
+/// Mean over examples of the semi-positive's similarity minus its best
+/// true negative's.
+fn semi_margin(model: &Model, batch: &[Example]) -> f32 {
+    let negatives = Negatives {
+        tile_side: Some(60.0),
+        ..Negatives::default()
+    };
+    let s = scores(
+        model,
+        batch,
+        &[],
+        negatives,
+        &mut Pcg64Mcg::seed_from_u64(5),
+    );
+    let [b, m] = s.neg.dims();
+    let (semi, neg, valid) = (values(s.semi), values(s.neg), values(s.valid));
+    (0..b)
+        .map(|i| {
+            let best = (0..m)
+                .filter(|&j| valid[i * m + j] > 0.5)
+                .map(|j| neg[i * m + j])
+                .fold(f32::MIN, f32::max);
+            semi[i] - best
+        })
+        .sum::<f32>()
+        / b as f32
+}
+
+/// With `semi_positives`, the triplet loss pulls each off-centre tile that
+/// holds the pose (seen at its true offset) above the negatives; without,
+/// only the centred positive is pulled up. Same model, batch and steps.
+#[test]
+fn semi_positive_triplets_lift_off_centre_tiles() {
+    let batch = four_apart();
+    let negatives = Negatives {
+        tile_side: Some(60.0),
+        ..Negatives::default()
+    };
+    let trained = |semi_positives| {
+        let which = rewag_train::step::Loss::Triplet {
+            alpha: 10.0,
+            semi_positives,
+        };
+        semi_margin(&fit(untrained(), &batch, which, negatives), &batch)
+    };
+    let (without, with) = (trained(false), trained(true));
+    eprintln!("semi-positive − best negative: {without:.4} without, {with:.4} with");
+    assert!(
+        with > 0.0 && with > without + 0.05,
+        "semi-positive − best negative: {without:.4} without, {with:.4} with"
     );
 }
 

@@ -37,7 +37,10 @@ fn adam_steps_on_one_batch_lower_both_losses() {
     config.ground_size = [32, 64];
     let device = Device::flex().autodiff();
     for which in [
-        Loss::Triplet { alpha: 10.0 },
+        Loss::Triplet {
+            alpha: 10.0,
+            semi_positives: false,
+        },
         Loss::Trinomial(Trinomial::default()),
     ] {
         let mut model = Model::new(config.clone(), &device, 2).unwrap();
