@@ -564,9 +564,9 @@ fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
         n = a.retrieval_offsets
     );
     println!(
-        "| model | condition | recall@1 | recall@5 | recall@1% | hit rate | recall@1%, true tile centred on a road / not | tiles beaten |"
+        "| model | condition | recall@1 | recall@5 | recall@1% | hit rate | recall@1%, true tile centred on a road / not | offset span | tiles beaten |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for (name, model) in &models {
         let tiles = test.tiles(model);
         for condition in [Condition::Sunny, Condition::Overcast] {
@@ -578,13 +578,14 @@ fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
                 2024,
             );
             println!(
-                "| {name} | {condition} | {:.1}% | {:.1}% | {:.1}% | {:.1}% | {:.1}% / {:.1}% | {:.1}% |",
+                "| {name} | {condition} | {:.1}% | {:.1}% | {:.1}% | {:.1}% | {:.1}% / {:.1}% | {:.1e} | {:.1}% |",
                 100.0 * r.r1,
                 100.0 * r.r5,
                 100.0 * r.r1pct,
                 100.0 * r.hit,
                 100.0 * r.r1pct_road_centred,
                 100.0 * r.r1pct_off_road_centred,
+                r.offset_span,
                 100.0 * r.beaten
             );
         }

@@ -169,9 +169,19 @@ fn eval_retrieval_says_which_grid_it_measured_on() {
         );
         assert!(text.lines().next().unwrap().contains(header), "{text}");
         // The shipped pose-aware and no-pose models, sunny and overcast,
-        // each with seven rates that are percentages.
+        // each with seven rates that are percentages and an offset span:
+        // none for the model without the offset input.
         let rows: Vec<&str> = text.lines().filter(|l| l.ends_with("% |")).collect();
         assert_eq!(rows.len(), 4, "{text}");
+        for row in &rows {
+            let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+            let span: f64 = cells[cells.len() - 3].parse().unwrap();
+            if cells[1] == "no pose" {
+                assert_eq!(span, 0.0, "{row}");
+            } else {
+                assert!(span > 0.0 && span < 2.0, "{row}");
+            }
+        }
         for row in rows {
             let rates: Vec<f64> = row
                 .split(['|', '/'])

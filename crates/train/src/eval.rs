@@ -50,6 +50,13 @@ pub struct Recall {
     /// one; recall@1% ≥ 80% needs it near 0.99.
     #[serde(default)]
     pub beaten: f64,
+    /// Mean over queries and tiles of the spread (max − min) of a tile's
+    /// scores over the offset grid: how much the score depends on where in
+    /// the tile the camera is said to be. 0 for a model without the offset
+    /// input or a 1 × 1 grid; a pose-aware model near 0 has learnt to
+    /// ignore its offset input.
+    #[serde(default)]
+    pub offset_span: f64,
 }
 
 /// Unit descriptors of every tile of `grid`, row-major [tiles × D].
@@ -115,6 +122,7 @@ pub fn recall(
     let mut by_centre = [[0usize; 2]; 2];
     let mut gap2 = 0.0f64;
     let mut beaten = 0.0f64;
+    let mut span = 0.0f64;
     let top_pct = top_one_percent(n);
     let (lo, hi) = grid.bounds();
     let reach = (grid.stride() / grid.tile_side()) as f32;
@@ -144,16 +152,20 @@ pub fn recall(
             &model.device,
         ));
         let scorer = FrameScorer::new(model.pose_basis(&frame));
+        let mut spans = 0.0f64;
         let scores: Vec<f32> = (0..n)
             .map(|t| {
                 let coef = scorer.tile(&tiles[t * dim..(t + 1) * dim]);
-                offsets
+                let (lo, hi) = offsets
                     .iter()
                     .flat_map(|&dx| offsets.iter().map(move |&dy| (dx, dy)))
                     .map(|(dx, dy)| scorer.similarity(&coef, c.pose.encode(heading as f32, dx, dy)))
-                    .fold(f32::MIN, f32::max)
+                    .fold((f32::MAX, f32::MIN), |(lo, hi), s| (lo.min(s), hi.max(s)));
+                spans += f64::from(hi - lo);
+                hi
             })
             .collect();
+        span += spans / n.max(1) as f64;
         let ti = grid.index(truth.tile).expect("inside");
         let at_truth = scorer.similarity(
             &scorer.tile(&tiles[ti * dim..(ti + 1) * dim]),
@@ -196,6 +208,7 @@ pub fn recall(
         r1pct_road_centred: by_centre[0][1] as f64 / by_centre[0][0].max(1) as f64,
         r1pct_off_road_centred: by_centre[1][1] as f64 / by_centre[1][0].max(1) as f64,
         beaten: beaten / done.max(1) as f64,
+        offset_span: span / done.max(1) as f64,
     }
 }
 

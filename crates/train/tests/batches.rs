@@ -291,34 +291,34 @@ fn semi_positive_triplets_lift_off_centre_tiles() {
 /// 3 × 3 grid over the tile, so it lies between the best cell's worst
 /// score and the tile's best score (both found here on a dense grid
 /// through the exact shortcut, independently of `scores`). The lower bound
-/// says something only for a model whose scores vary with the offset: the
-/// no-Fancy-PCA ablation, pose-aware and of the earlier recipe (its scores
-/// span 0.12–0.34 over a tile). The shipped model, trained with best-offset
-/// negatives, has learnt to ignore the offset (spans of 3·10⁻⁵–2·10⁻⁴), and an
-/// untrained one has not learnt to use it (10⁻⁶).
+/// says something only for a model whose scores vary with the offset, so
+/// the model is first taught its offset input with wrong-offset negatives
+/// (an untrained one varies by 10⁻⁶ over a tile; the shipped one, trained
+/// with best-offset negatives, has learnt to ignore the offset: 3·10⁻⁵).
 #[test]
 fn best_offset_negatives_take_the_best_cell() {
     use rewag_net::{preprocess, shortcut::FrameScorer};
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../models/synthetic-small-nopca.safetensors");
-    let model = Model::load(&path, None, &Device::flex())
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let city = city();
-    let cfg = PairConfig {
-        tile_px: 64,
-        ground_size: [64, 32],
-        ..PairConfig::default()
+    let batch = four_apart();
+    let taught = Negatives {
+        tile_side: Some(60.0),
+        wrong_offset: true,
+        best_offset: false,
     };
-    let mut rng = Pcg64Mcg::seed_from_u64(8);
-    let poses: Vec<_> = (0..3).map(|k| Enu::new(300.0 * k as f64, 100.0)).collect();
-    let batch = examples(&city, &cfg, &poses, &mut rng);
+    let model = fit(untrained(), &batch, TRIPLET, taught);
     let negatives = Negatives {
-        tile_side: Some(cfg.tile_side),
+        tile_side: Some(60.0),
         wrong_offset: false,
         best_offset: true,
     };
-    let s = scores(&model, &batch, &[], negatives, &mut rng);
-    assert_eq!(s.neg.dims(), [3, 3]);
+    let s = scores(
+        &model,
+        &batch,
+        &[],
+        negatives,
+        &mut Pcg64Mcg::seed_from_u64(8),
+    );
+    let nb = batch.len();
+    assert_eq!(s.neg.dims(), [nb, nb]);
     let neg = values(s.neg);
     let c = &model.config;
     let n = 30; // dense grid points per axis, 10 per cell
@@ -350,7 +350,7 @@ fn best_offset_negatives_take_the_best_cell() {
                 }
             }
             let floor = cell_worst.iter().cloned().fold(f32::MIN, f32::max);
-            let got = neg[i * 3 + col];
+            let got = neg[i * nb + col];
             assert!(
                 got >= floor - 1e-4 && got <= best + 1e-4,
                 "example {i}, negative {col}: {got} not in [{floor}, {best}]"
@@ -362,8 +362,9 @@ fn best_offset_negatives_take_the_best_cell() {
         }
     }
     assert!(
-        meaningful >= 6,
-        "only {meaningful} of 9 pairs vary with the offset"
+        meaningful >= nb * nb * 2 / 3,
+        "only {meaningful} of {} pairs vary with the offset",
+        nb * nb
     );
 }
 
