@@ -156,13 +156,13 @@ pub fn recall(
         let scores: Vec<f32> = (0..n)
             .map(|t| {
                 let coef = scorer.tile(&tiles[t * dim..(t + 1) * dim]);
-                let (lo, hi) = offsets
+                let (worst, best) = offsets
                     .iter()
                     .flat_map(|&dx| offsets.iter().map(move |&dy| (dx, dy)))
                     .map(|(dx, dy)| scorer.similarity(&coef, c.pose.encode(heading as f32, dx, dy)))
-                    .fold((f32::MAX, f32::MIN), |(lo, hi), s| (lo.min(s), hi.max(s)));
-                spans += f64::from(hi - lo);
-                hi
+                    .fold((f32::MAX, f32::MIN), |(w, b), s| (w.min(s), b.max(s)));
+                spans += f64::from(best - worst);
+                best
             })
             .collect();
         span += spans / n.max(1) as f64;
