@@ -80,6 +80,13 @@ pub enum PoseEncoding {
     /// ReWAG: u = (cos ψ, sin ψ, δx, δy).
     #[default]
     Full,
+    /// ReWAG with the offset in the camera's frame: u = (cos ψ, sin ψ,
+    /// δ ahead, δ right). The head is affine in u (the shortcut needs it),
+    /// and what an offset means for a view — how much of the tile lies ahead
+    /// of the camera, how much to its side — is δ rotated by ψ, a product of
+    /// heading and offset terms that an affine head cannot form from
+    /// (cos ψ, sin ψ, δx, δy). Rotated first, it is linear in u.
+    CameraFrame,
     /// Ablation "without position": u = (cos ψ, sin ψ).
     HeadingOnly,
     /// WAG: no pose input.
@@ -89,10 +96,16 @@ pub enum PoseEncoding {
 impl PoseEncoding {
     pub fn dim(self) -> usize {
         match self {
-            Self::Full => 4,
+            Self::Full | Self::CameraFrame => 4,
             Self::HeadingOnly => 2,
             Self::None => 0,
         }
+    }
+
+    /// Whether u carries the in-tile offset (and so a tile's score varies
+    /// with where in it the particle sits).
+    pub fn uses_offset(self) -> bool {
+        matches!(self, Self::Full | Self::CameraFrame)
     }
 
     /// u for a camera heading ψ (radians, clockwise from north) and a
@@ -100,8 +113,18 @@ impl PoseEncoding {
     #[inline]
     pub fn encode(self, heading: f32, dx: f32, dy: f32) -> [f32; 4] {
         let (s, c) = heading.sin_cos();
+        self.encode_rotated(c, s, dx, dy)
+    }
+
+    /// [`Self::encode`] from cos ψ and sin ψ already computed (a frame's
+    /// particles share one heading).
+    #[inline]
+    pub fn encode_rotated(self, c: f32, s: f32, dx: f32, dy: f32) -> [f32; 4] {
         match self {
             Self::Full => [c, s, dx, dy],
+            // ψ is clockwise from north, so the camera looks along (sin ψ,
+            // cos ψ) in (east, north) and its right is (cos ψ, −sin ψ).
+            Self::CameraFrame => [c, s, dx * s + dy * c, dx * c - dy * s],
             Self::HeadingOnly => [c, s, 0.0, 0.0],
             Self::None => [0.0; 4],
         }
@@ -210,5 +233,36 @@ impl NetConfig {
             return Err("heads must be at least 1".into());
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::PoseEncoding;
+    use std::f32::consts::FRAC_PI_2;
+
+    fn close(a: [f32; 4], b: [f32; 4]) -> bool {
+        a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6)
+    }
+
+    #[test]
+    fn camera_frame_offsets_are_ahead_and_right_of_the_camera() {
+        let enc = PoseEncoding::CameraFrame;
+        // Facing north, ahead is north (δy) and right is east (δx).
+        assert!(close(enc.encode(0.0, 0.3, 0.1), [1.0, 0.0, 0.1, 0.3]));
+        // Facing east, ahead is east and right is south.
+        assert!(close(
+            enc.encode(FRAC_PI_2, 0.3, 0.1),
+            [0.0, 1.0, 0.3, -0.1]
+        ));
+        // Facing south-west, a point to the south-west is straight ahead.
+        let sw = 5.0 * std::f32::consts::FRAC_PI_4;
+        let [_, _, ahead, right] = enc.encode(sw, -0.2, -0.2);
+        assert!((ahead - 0.2 * 2f32.sqrt()).abs() < 1e-6 && right.abs() < 1e-6);
+        // The world-frame encoding leaves the offset as given.
+        assert!(close(
+            PoseEncoding::Full.encode(FRAC_PI_2, 0.3, 0.1),
+            [0.0, 1.0, 0.3, 0.1]
+        ));
     }
 }

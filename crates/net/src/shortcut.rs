@@ -186,9 +186,9 @@ pub fn similarities<'t>(
     cache.fill(&occupied, &coefficients);
     let enc = scorer.encoding();
     let cache = &*cache;
-    // A shared heading is encoded once, not once per particle.
+    // A shared heading's sine and cosine are computed once, not once per particle.
     let shared = match poses.headings {
-        Headings::Shared(h) => Some(enc.encode(h, 0.0, 0.0)),
+        Headings::Shared(h) => Some(h.sin_cos()),
         Headings::PerParticle(_) => None,
     };
     out.par_chunks_mut(4096).enumerate().for_each(|(chunk, o)| {
@@ -199,8 +199,7 @@ pub fn similarities<'t>(
                 Some(coef) => {
                     let [dx, dy] = poses.offsets[i];
                     let u = match shared {
-                        Some([c, s, _, _]) if enc == PoseEncoding::Full => [c, s, dx, dy],
-                        Some(u) => u,
+                        Some((s, c)) => enc.encode_rotated(c, s, dx, dy),
                         None => enc.encode(poses.headings.get(i), dx, dy),
                     };
                     scorer.similarity(&coef, u)

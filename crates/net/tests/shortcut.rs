@@ -28,6 +28,7 @@ fn shortcut_equals_direct_evaluation_at_10000_poses() {
         (1u64, PoseEncoding::Full),
         (2, PoseEncoding::HeadingOnly),
         (3, PoseEncoding::None),
+        (4, PoseEncoding::CameraFrame),
     ] {
         let mut config = NetConfig::small();
         config.sat_size = [64, 64];
@@ -58,42 +59,56 @@ fn shortcut_equals_direct_evaluation_at_10000_poses() {
         let headings: Vec<f32> = (0..n)
             .map(|_| uniform(&mut rng) * std::f32::consts::TAU)
             .collect();
-        let poses = ParticlePoses {
-            tiles: &tile_of,
-            offsets: &offsets,
-            headings: Headings::PerParticle(&headings),
-        };
-        let mut fast = vec![0.0; n];
-        similarities(
-            &scorer,
-            &|t| Some(&tiles[t as usize * dim..(t as usize + 1) * dim]),
-            &poses,
-            &mut TileCache::default(),
-            &mut fast,
-        );
+        // Per-particle headings, then one heading shared by the frame (the
+        // localizer's case, which has its own fast path).
+        let shared = vec![1.3f32; n];
+        for (headings, kind) in [
+            (&headings, Headings::PerParticle(&headings)),
+            (&shared, Headings::Shared(1.3)),
+        ] {
+            let poses = ParticlePoses {
+                tiles: &tile_of,
+                offsets: &offsets,
+                headings: kind,
+            };
+            let mut fast = vec![0.0; n];
+            similarities(
+                &scorer,
+                &|t| Some(&tiles[t as usize * dim..(t as usize + 1) * dim]),
+                &poses,
+                &mut TileCache::default(),
+                &mut fast,
+            );
 
-        let u: Vec<[f32; 4]> = (0..n)
-            .map(|i| pose.encode(headings[i], offsets[i][0], offsets[i][1]))
-            .collect();
-        let g = to_vec(model.ground_at_poses(&frame, model.pose_tensor(&u)));
-        let (mut worst, mut spread) = (0.0f32, (f32::MAX, f32::MIN));
-        for i in 0..n {
-            let t = tile_of[i].unwrap() as usize;
-            let direct: f32 = g[i * dim..(i + 1) * dim]
-                .iter()
-                .zip(&tiles[t * dim..(t + 1) * dim])
-                .map(|(a, b)| a * b)
-                .sum();
-            worst = worst.max((direct - fast[i]).abs());
-            spread = (spread.0.min(direct), spread.1.max(direct));
+            let u: Vec<[f32; 4]> = (0..n)
+                .map(|i| pose.encode(headings[i], offsets[i][0], offsets[i][1]))
+                .collect();
+            let g = to_vec(model.ground_at_poses(&frame, model.pose_tensor(&u)));
+            let (mut worst, mut spread) = (0.0f32, (f32::MAX, f32::MIN));
+            for i in 0..n {
+                let t = tile_of[i].unwrap() as usize;
+                let direct: f32 = g[i * dim..(i + 1) * dim]
+                    .iter()
+                    .zip(&tiles[t * dim..(t + 1) * dim])
+                    .map(|(a, b)| a * b)
+                    .sum();
+                worst = worst.max((direct - fast[i]).abs());
+                spread = (spread.0.min(direct), spread.1.max(direct));
+            }
+            let which = match poses.headings {
+                Headings::Shared(_) => "shared heading",
+                Headings::PerParticle(_) => "per-particle headings",
+            };
+            eprintln!(
+                "{pose:?}, {which}: max |shortcut − direct| = {worst:e}, similarities in {spread:?}"
+            );
+            assert!(worst <= 1e-5, "{pose:?}, {which}: {worst:e}");
+            // The test is only meaningful if the similarities vary.
+            assert!(
+                spread.1 - spread.0 > 0.005,
+                "{pose:?}, {which}: similarities barely vary: {spread:?}"
+            );
         }
-        eprintln!("{pose:?}: max |shortcut − direct| = {worst:e}, similarities in {spread:?}");
-        assert!(worst <= 1e-5, "{pose:?}: {worst:e}");
-        // The test is only meaningful if the similarities vary.
-        assert!(
-            spread.1 - spread.0 > 0.005,
-            "{pose:?}: similarities barely vary: {spread:?}"
-        );
     }
 }
 

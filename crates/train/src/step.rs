@@ -105,7 +105,7 @@ pub fn scores(
     let b = batch.len();
     let device = &model.device;
     let tile_side = negatives.tile_side;
-    let offset_aware = c.pose == rewag_net::PoseEncoding::Full;
+    let offset_aware = c.pose.uses_offset();
     let wrong = negatives.wrong_offset && offset_aware;
     // Offsets at which each tile-level negative is scored (the best kept).
     let k = if negatives.best_offset && offset_aware {

@@ -136,6 +136,7 @@ fn wrong_offset_negatives_only_where_the_pose_has_the_offset() {
     };
     for (pose, columns) in [
         (PoseEncoding::Full, 4),
+        (PoseEncoding::CameraFrame, 4),
         (PoseEncoding::HeadingOnly, 3),
         (PoseEncoding::None, 3),
     ] {
