@@ -85,7 +85,9 @@ pub enum PoseEncoding {
     /// and what an offset means for a view — how much of the tile lies ahead
     /// of the camera, how much to its side — is δ rotated by ψ, a product of
     /// heading and offset terms that an affine head cannot form from
-    /// (cos ψ, sin ψ, δx, δy). Rotated first, it is linear in u.
+    /// (cos ψ, sin ψ, δx, δy). Rotated first, it is linear in u. Trained
+    /// with best-offset negatives it is ignored all the same (README, pose
+    /// ablation): an experiment, not the shipped encoding.
     CameraFrame,
     /// Ablation "without position": u = (cos ψ, sin ψ).
     HeadingOnly,
