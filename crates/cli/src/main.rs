@@ -14,6 +14,13 @@ mod source;
 mod train;
 mod world;
 
+/// mimalloc keeps freed pages for reuse: with the system allocator every
+/// large tensor of a training step was a fresh mapping whose pages the
+/// kernel faulted in and zeroed anew (a fifth of a step's time; README,
+/// Performance).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// rewag — localize a vehicle without GPS by matching limited-FOV camera
 /// frames against satellite imagery, fused over time by a particle filter
 /// (ReWAG / ReWAG*).

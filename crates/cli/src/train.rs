@@ -19,11 +19,16 @@ pub struct TrainArgs {
     restart: bool,
 }
 
+/// A training recipe from its TOML file.
+pub fn load_config(path: &std::path::Path) -> Result<TrainConfig> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    toml::from_str(&text)
+        .with_context(|| format!("{}: invalid training configuration", path.display()))
+}
+
 pub fn run(a: TrainArgs) -> Result<()> {
-    let text = std::fs::read_to_string(&a.config)
-        .with_context(|| format!("reading {}", a.config.display()))?;
-    let mut cfg: TrainConfig = toml::from_str(&text)
-        .with_context(|| format!("{}: invalid training configuration", a.config.display()))?;
+    let mut cfg = load_config(&a.config)?;
     if let Some(out) = a.out {
         cfg.out = out;
     }

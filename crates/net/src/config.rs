@@ -67,6 +67,24 @@ impl Backbone {
             .unwrap_or(3)
     }
 
+    /// Floating-point operations (2 per multiply-add) of one forward pass
+    /// on an image of [height, width]: the convolutions, which are nearly
+    /// all of it (ReLUs and pools are not counted).
+    pub fn flops(&self, size: [usize; 2]) -> f64 {
+        let [mut h, mut w] = size;
+        let (mut ch, mut total) = (3usize, 0.0);
+        for l in self.layers() {
+            match l {
+                Layer::Conv(out) => {
+                    total += 2.0 * (h * w * ch * 9 * out) as f64;
+                    ch = out;
+                }
+                Layer::Pool => (h, w) = (h / 2, w / 2),
+            }
+        }
+        total
+    }
+
     /// Spatial reduction factor (2^pools).
     pub fn reduction(&self) -> usize {
         1 << self.layers().iter().filter(|l| **l == Layer::Pool).count()
@@ -207,6 +225,14 @@ impl NetConfig {
             self.sat_size[0] / r * (self.sat_size[1] / r),
             self.ground_size[0] / r * (self.ground_size[1] / r),
         )
+    }
+
+    /// Floating-point operations of one SAFA head pass (attention and
+    /// pooling, all K heads) over P positions with a pose of `pose_dim`.
+    pub fn head_flops(&self, positions: usize, pose_dim: usize) -> f64 {
+        let (p, h, k) = (positions, positions / 2, self.heads);
+        let c = self.backbone.channels();
+        2.0 * (k * ((p + pose_dim) * h + h * p + p * c)) as f64
     }
 
     /// Descriptor length K·C.

@@ -7,6 +7,8 @@ pub mod checkpoint;
 pub mod eval;
 pub mod fancy_pca;
 pub mod loss;
+pub mod mining;
 pub mod pairs;
+pub mod sampling;
 pub mod step;
 pub mod trainer;

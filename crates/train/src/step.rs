@@ -2,10 +2,12 @@
 
 use crate::loss::{soft_margin_triplet, Trinomial};
 use crate::pairs::{AnywhereTile, Example};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Tensor, TensorData};
 use rand::Rng;
 use rewag_geo::Enu;
-use rewag_net::{preprocess, Model};
+use rewag_net::{preprocess, Model, NetConfig};
+use std::time::Instant;
 
 /// Which loss a step uses (the paper: triplet first, then trinomial).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -20,6 +22,19 @@ pub enum Loss {
     Trinomial(Trinomial),
 }
 
+impl Loss {
+    /// Whether the loss scores the semi-positive tiles.
+    pub fn uses_semis(self) -> bool {
+        !matches!(
+            self,
+            Self::Triplet {
+                semi_positives: false,
+                ..
+            }
+        )
+    }
+}
+
 /// Similarities of a batch: each ground view against its positive and
 /// semi-positive tile (at their true offsets), and against negatives at a
 /// random offset (as a particle in a wrong tile would see them): its own
@@ -28,7 +43,9 @@ pub enum Loss {
 /// tile at a wrong offset ([`Negatives`]).
 pub struct BatchScores {
     pub pos: Tensor<1>,
-    pub semi: Tensor<1>,
+    /// Absent where the batch's images left the semi-positive tiles out
+    /// (a loss that does not use them).
+    pub semi: Option<Tensor<1>>,
     pub neg: Tensor<2>,
     /// 1 where `neg` is a true negative; 0 where another example's positive
     /// tile or an anywhere tile contains this example's pose (a false
@@ -94,6 +111,298 @@ fn centred_contains(centre: Enu, e: &Example, t: f64) -> bool {
         < t / 2.0
 }
 
+/// A batch's images as network input: its examples' positive tiles, their
+/// semi-positive tiles (when the loss uses them), their hard negatives and
+/// the anywhere tiles [(2 or 3)·B + A, 3, H, W], and its ground views
+/// [B, 3, h, w].
+pub struct BatchImages {
+    pub tiles: Tensor<4>,
+    pub grounds: Tensor<4>,
+    pub semis: bool,
+}
+
+impl BatchImages {
+    pub fn new(model: &Model, batch: &[Example], anywhere: &[AnywhereTile], semis: bool) -> Self {
+        let c = &model.config;
+        let grounds: Vec<_> = batch.iter().map(|e| &e.ground).collect();
+        let tiles: Vec<_> = batch
+            .iter()
+            .map(|e| &e.positive)
+            .chain(batch.iter().filter(|_| semis).map(|e| &e.semi))
+            .chain(batch.iter().map(|e| &e.hard))
+            .chain(anywhere.iter().map(|t| &t.image))
+            .collect();
+        Self {
+            tiles: preprocess::batch(&tiles, c.sat_size, c.normalization, &model.device),
+            grounds: preprocess::batch(&grounds, c.ground_size, c.normalization, &model.device),
+            semis,
+        }
+    }
+}
+
+/// What a batch scores: for each example the same number N of poses, each
+/// against one tile, in the order positive, semi-positive, each tile-level
+/// negative k times (the hard one, the other examples' positives, the
+/// anywhere tiles), then the wrong offset; and which negatives are true.
+struct Plan {
+    /// Poses per example N.
+    n: usize,
+    /// Offsets per tile-level negative k.
+    k: usize,
+    /// Tile-level negatives per example.
+    tn: usize,
+    wrong: bool,
+    /// [B·N] poses and tiles (indices into the layout with semi-positives:
+    /// positives 0..B, semi-positives B..2B, hard 2B..3B, anywhere 3B..).
+    poses: Vec<[f32; 4]>,
+    targets: Vec<usize>,
+    /// [B·M], M = tn (+1 with the wrong offset).
+    valid: Vec<f32>,
+}
+
+impl Plan {
+    fn new(
+        model: &Model,
+        batch: &[Example],
+        anywhere: &[AnywhereTile],
+        negatives: Negatives,
+        rng: &mut impl Rng,
+    ) -> Self {
+        let c = &model.config;
+        let b = batch.len();
+        let tile_side = negatives.tile_side;
+        let offset_aware = c.pose.uses_offset();
+        let wrong = negatives.wrong_offset && offset_aware;
+        let k = if negatives.best_offset && offset_aware {
+            OFFSET_CELLS * OFFSET_CELLS
+        } else {
+            1
+        };
+        let a = anywhere.len();
+        let tn = b + a;
+        let n = 2 + tn * k + usize::from(wrong);
+        let (mut poses, mut targets) = (Vec::with_capacity(b * n), Vec::with_capacity(b * n));
+        let mut valid = Vec::with_capacity(b * (tn + usize::from(wrong)));
+        for (i, e) in batch.iter().enumerate() {
+            let psi = e.heading as f32;
+            let at = |o: [f64; 2]| c.pose.encode(psi, o[0] as f32, o[1] as f32);
+            poses.push(at(e.positive_offset));
+            poses.push(at(e.semi_offset));
+            // b + a negatives × k offsets: a random one (k = 1), or one per cell.
+            poses.extend((0..tn * k).map(|j| {
+                let cell = j % k;
+                let (cx, cy) = (cell % OFFSET_CELLS, cell / OFFSET_CELLS);
+                // Uniform in the cell (or, with k = 1, in the whole tile).
+                let at = |cell: usize, r: f64| {
+                    if k == 1 {
+                        r - 0.5
+                    } else {
+                        (cell as f64 + r) / OFFSET_CELLS as f64 - 0.5
+                    }
+                };
+                let x = at(cx, rng.random_range(0.0..1.0));
+                let y = at(cy, rng.random_range(0.0..1.0));
+                c.pose.encode(psi, x as f32, y as f32)
+            }));
+            if wrong {
+                poses.push(at(wrong_offset(e.positive_offset, rng)));
+            }
+            let tile_negatives = [2 * b + i]
+                .into_iter()
+                .chain((0..b).filter(|&j| j != i))
+                .chain((0..a).map(|j| 3 * b + j))
+                .flat_map(|t| std::iter::repeat_n(t, k));
+            targets.extend(
+                [i, b + i]
+                    .into_iter()
+                    .chain(tile_negatives)
+                    .chain(wrong.then_some(i)),
+            );
+            valid.push(1.0f32); // the hard negative never contains the pose
+            valid.extend(
+                (0..b)
+                    .filter(|&j| j != i)
+                    .map(|j| f32::from(u8::from(!contains(&batch[j], e, tile_side)))),
+            );
+            valid.extend(
+                anywhere
+                    .iter()
+                    .map(|a| tile_side.is_some_and(|t| centred_contains(a.centre, e, t)))
+                    .map(|inside| f32::from(u8::from(!inside))),
+            );
+            if wrong {
+                valid.push(1.0);
+            }
+        }
+        Self {
+            n,
+            k,
+            tn,
+            wrong,
+            poses,
+            targets,
+            valid,
+        }
+    }
+
+    /// The targets as indices into a tile list without semi-positives: the
+    /// semi-positive slot then scores the positive tile (and is ignored).
+    fn targets_in(&self, b: usize, semis: bool) -> Vec<i64> {
+        self.targets
+            .iter()
+            .enumerate()
+            .map(|(j, &t)| match t {
+                _ if semis => t as i64,
+                t if t < b => t as i64,
+                t if t < 2 * b => ((j / self.n) as i64).min(b as i64 - 1),
+                t => (t - b) as i64,
+            })
+            .collect()
+    }
+
+    /// The batch's scores from the [B, N] scores of the planned poses.
+    fn collect(&self, s: Tensor<2>, semis: bool, device: &burn::tensor::Device) -> BatchScores {
+        let [b, _] = s.dims();
+        let (k, tn) = (self.k, self.tn);
+        let mut neg = s
+            .clone()
+            .narrow(1, 2, tn * k)
+            .reshape([b, tn, k])
+            .max_dim(2)
+            .reshape([b, tn]);
+        if self.wrong {
+            neg = Tensor::cat(vec![neg, s.clone().narrow(1, 2 + tn * k, 1)], 1);
+        }
+        let m = neg.dims()[1];
+        BatchScores {
+            pos: s.clone().narrow(1, 0, 1).reshape([b]),
+            semi: semis.then(|| s.narrow(1, 1, 1).reshape([b])),
+            neg,
+            valid: Tensor::from_data(TensorData::new(self.valid.clone(), [b, m]), device),
+        }
+    }
+}
+
+/// Each view's descriptor before normalization as an affine function of
+/// the pose, g(u) = g0 + G u (DESIGN.md §3): [B, 1 + d, D], the rows g0
+/// and then the columns of G, from backbone features [B, C, P].
+pub fn view_basis(model: &Model, features: Tensor<3>) -> Tensor<3> {
+    let device = &model.device;
+    let head = &model.net.ground_head;
+    let [b, _, p] = features.dims();
+    let dim = model.config.descriptor_dim();
+    let d = model.config.pose.dim();
+    let e = 1 + d;
+    let heads = head.heads();
+    let m = features.clone().max_dim(1).reshape([b, p]);
+    // Attention at the basis poses 0, e_1 … e_d of every view.
+    let a = if d > 0 {
+        let unit: Vec<f32> = (0..b * e)
+            .flat_map(|row| (0..d).map(move |j| f32::from(u8::from(row % e == j + 1))))
+            .collect();
+        let m = m.unsqueeze_dim::<3>(1).repeat_dim(1, e).reshape([b * e, p]);
+        head.attention(
+            m,
+            Some(Tensor::from_data(TensorData::new(unit, [b * e, d]), device)),
+        )
+    } else {
+        head.attention(m, None)
+    }; // [B·e, K, P]
+    let g = a
+        .reshape([b, e * heads, p])
+        .matmul(features.swap_dims(1, 2))
+        .reshape([b, e, dim]); // rows g(0), g(e_1), …
+    let g0 = g.clone().narrow(1, 0, 1);
+    if d > 0 {
+        Tensor::cat(vec![g0.clone(), g.narrow(1, 1, d) - g0], 1)
+    } else {
+        g0
+    }
+}
+
+/// Scores every view at each of its planned poses through the exact
+/// shortcut (DESIGN.md §3): the ground head is affine in the pose u, so a
+/// view's descriptor before normalization is g0 + G u, and its score
+/// against a unit tile descriptor ŝ is (⟨g0, ŝ⟩ + (Gᵀŝ)ᵀu) / ‖g0 + G u‖.
+/// One head pass per view and basis pose (1 + d) and one product with all
+/// the batch's tiles replace a head pass per pose (2 + (B + A)·k of them).
+fn shortcut_scores(
+    model: &Model,
+    features: Tensor<3>,
+    sat: Tensor<2>,
+    poses: &[[f32; 4]],
+    targets: Vec<i64>,
+) -> Tensor<2> {
+    let device = &model.device;
+    let [b, _, _] = features.dims();
+    let [t, dim] = sat.dims();
+    let n = poses.len() / b;
+    let d = model.config.pose.dim();
+    let e = 1 + d;
+    let basis = view_basis(model, features); // [B, e, D]
+    let gram = basis.clone().matmul(basis.clone().swap_dims(1, 2)); // [B, e, e]
+    let coef = basis
+        .reshape([b * e, dim])
+        .matmul(sat.transpose())
+        .reshape([b, e, t]); // ⟨g0, ŝ⟩ and Gᵀŝ for every tile
+    let idx: Vec<i64> = (0..b)
+        .flat_map(|i| {
+            let row = &targets[i * n..(i + 1) * n];
+            std::iter::repeat_n(row, e).flatten().copied()
+        })
+        .collect();
+    let idx = Tensor::<3, burn::tensor::Int>::from_data(TensorData::new(idx, [b, e, n]), device);
+    let coef = coef.gather(2, idx); // [B, e, N]
+    let ut: Vec<f32> = poses
+        .iter()
+        .flat_map(|u| std::iter::once(1.0).chain(u[..d].iter().copied()))
+        .collect();
+    let ut = Tensor::<3>::from_data(TensorData::new(ut, [b, n, e]), device);
+    let num = (coef * ut.clone().swap_dims(1, 2))
+        .sum_dim(1)
+        .reshape([b, n]);
+    let q = (ut.clone().matmul(gram) * ut).sum_dim(2).reshape([b, n]);
+    num / q.sqrt().clamp_min(1e-12)
+}
+
+/// Scores every view at each of its planned poses with a full head pass
+/// per pose: the reference the shortcut is tested against.
+fn direct_scores(
+    model: &Model,
+    features: Tensor<3>,
+    sat: Tensor<2>,
+    poses: &[[f32; 4]],
+    targets: Vec<i64>,
+) -> Tensor<2> {
+    let [b, ch, p] = features.dims();
+    let n = poses.len() / b;
+    let rows: Vec<Tensor<2>> = (0..b)
+        .map(|i| {
+            let f = features.clone().narrow(0, i, 1).reshape([ch, p]);
+            let g = model
+                .net
+                .ground_head
+                .forward_shared(f, model.pose_tensor(&poses[i * n..(i + 1) * n]));
+            let idx = Tensor::<1, burn::tensor::Int>::from_data(
+                TensorData::new(targets[i * n..(i + 1) * n].to_vec(), [n]),
+                &model.device,
+            );
+            (g * sat.clone().select(0, idx)).sum_dim(1).reshape([1, n])
+        })
+        .collect();
+    Tensor::cat(rows, 0)
+}
+
+/// How [`scores_of`] evaluates the ground head at each pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scoring {
+    /// The exact shortcut (training).
+    Shortcut,
+    /// A full head pass per pose (the reference).
+    Direct,
+}
+
+/// The scores of a batch, its semi-positives included (see [`scores_of`]).
 pub fn scores(
     model: &Model,
     batch: &[Example],
@@ -101,139 +410,40 @@ pub fn scores(
     negatives: Negatives,
     rng: &mut impl Rng,
 ) -> BatchScores {
-    let c = &model.config;
+    let images = BatchImages::new(model, batch, anywhere, true);
+    scores_of(
+        model,
+        images,
+        batch,
+        anywhere,
+        negatives,
+        Scoring::Shortcut,
+        rng,
+    )
+}
+
+/// [`BatchScores`] of a batch whose images are already network input.
+pub fn scores_of(
+    model: &Model,
+    images: BatchImages,
+    batch: &[Example],
+    anywhere: &[AnywhereTile],
+    negatives: Negatives,
+    scoring: Scoring,
+    rng: &mut impl Rng,
+) -> BatchScores {
     let b = batch.len();
-    let device = &model.device;
-    let tile_side = negatives.tile_side;
-    let offset_aware = c.pose.uses_offset();
-    let wrong = negatives.wrong_offset && offset_aware;
-    // Offsets at which each tile-level negative is scored (the best kept).
-    let k = if negatives.best_offset && offset_aware {
-        OFFSET_CELLS * OFFSET_CELLS
-    } else {
-        1
-    };
-    // Tile-level negatives per example: the hard one, the b − 1 others and
-    // the anywhere tiles; then the wrong offset.
-    let a = anywhere.len();
-    let tn = b + a;
-    let m = tn + usize::from(wrong);
-    let grounds: Vec<_> = batch.iter().map(|e| &e.ground).collect();
-    let tiles: Vec<_> = batch
-        .iter()
-        .map(|e| &e.positive)
-        .chain(batch.iter().map(|e| &e.semi))
-        .chain(batch.iter().map(|e| &e.hard))
-        .chain(anywhere.iter().map(|t| &t.image))
-        .collect();
-    let sat = model.satellite(preprocess::batch(
-        &tiles,
-        c.sat_size,
-        c.normalization,
-        device,
-    )); // [3B + A, D]
-    let features = model.net.ground_backbone.forward(preprocess::batch(
-        &grounds,
-        c.ground_size,
-        c.normalization,
-        device,
-    ));
+    let plan = Plan::new(model, batch, anywhere, negatives, rng);
+    let sat = model.satellite(images.tiles); // [(2 or 3)·B + A, D]
+    let features = model.net.ground_backbone.forward(images.grounds);
     let [_, ch, h, w] = features.dims();
     let features = features.reshape([b, ch, h * w]);
-    let (mut pos, mut semi, mut neg) = (Vec::new(), Vec::new(), Vec::new());
-    let mut valid = Vec::with_capacity(b * m);
-    for (i, e) in batch.iter().enumerate() {
-        // Poses for this ground view: positive, semi-positive, then one per negative.
-        let mut u = vec![
-            c.pose.encode(
-                e.heading as f32,
-                e.positive_offset[0] as f32,
-                e.positive_offset[1] as f32,
-            ),
-            c.pose.encode(
-                e.heading as f32,
-                e.semi_offset[0] as f32,
-                e.semi_offset[1] as f32,
-            ),
-        ];
-        // b + a negatives × k offsets: a random one (k = 1), or one per cell.
-        u.extend((0..tn * k).map(|n| {
-            let cell = n % k;
-            let (cx, cy) = (cell % OFFSET_CELLS, cell / OFFSET_CELLS);
-            // Uniform in the cell (or, with k = 1, in the whole tile).
-            let at = |cell: usize, r: f64| {
-                if k == 1 {
-                    r - 0.5
-                } else {
-                    (cell as f64 + r) / OFFSET_CELLS as f64 - 0.5
-                }
-            };
-            c.pose.encode(
-                e.heading as f32,
-                at(cx, rng.random_range(0.0..1.0)) as f32,
-                at(cy, rng.random_range(0.0..1.0)) as f32,
-            )
-        }));
-        if wrong {
-            let o = wrong_offset(e.positive_offset, rng);
-            u.push(c.pose.encode(e.heading as f32, o[0] as f32, o[1] as f32));
-        }
-        let f = features.clone().narrow(0, i, 1).reshape([ch, h * w]);
-        // [2 + (b + a)·k (+1), D]
-        let g = model
-            .net
-            .ground_head
-            .forward_shared(f, model.pose_tensor(&u));
-        // Tiles in the order of `u`: each tile-level negative k times.
-        let tile_negatives = [2 * b + i]
-            .into_iter()
-            .chain((0..b).filter(|&j| j != i))
-            .chain((0..a).map(|j| 3 * b + j))
-            .flat_map(|t| std::iter::repeat_n(t, k));
-        let targets: Vec<usize> = [i, b + i]
-            .into_iter()
-            .chain(tile_negatives)
-            .chain(wrong.then_some(i))
-            .collect();
-        valid.push(1.0f32); // the hard negative never contains the pose
-        valid.extend(
-            (0..b)
-                .filter(|&j| j != i)
-                .map(|j| f32::from(u8::from(!contains(&batch[j], e, tile_side)))),
-        );
-        valid.extend(
-            anywhere
-                .iter()
-                .map(|a| tile_side.is_some_and(|t| centred_contains(a.centre, e, t)))
-                .map(|inside| f32::from(u8::from(!inside))),
-        );
-        if wrong {
-            valid.push(1.0);
-        }
-        let idx = Tensor::<1, burn::tensor::Int>::from_data(
-            TensorData::new(
-                targets.iter().map(|&t| t as i64).collect::<Vec<_>>(),
-                [targets.len()],
-            ),
-            device,
-        );
-        let s = (g * sat.clone().select(0, idx))
-            .sum_dim(1)
-            .reshape([targets.len()]);
-        pos.push(s.clone().narrow(0, 0, 1));
-        semi.push(s.clone().narrow(0, 1, 1));
-        let mut n = s.clone().narrow(0, 2, tn * k).reshape([tn, k]).max_dim(1); // [b + a, 1]
-        if wrong {
-            n = Tensor::cat(vec![n, s.narrow(0, 2 + tn * k, 1).reshape([1, 1])], 0);
-        }
-        neg.push(n.reshape([1, m]));
-    }
-    BatchScores {
-        pos: Tensor::cat(pos, 0),
-        semi: Tensor::cat(semi, 0),
-        neg: Tensor::cat(neg, 0),
-        valid: Tensor::from_data(TensorData::new(valid, [b, m]), device),
-    }
+    let targets = plan.targets_in(b, images.semis);
+    let s = match scoring {
+        Scoring::Shortcut => shortcut_scores(model, features, sat, &plan.poses, targets),
+        Scoring::Direct => direct_scores(model, features, sat, &plan.poses, targets),
+    };
+    plan.collect(s, images.semis, &model.device)
 }
 
 /// The batch loss.
@@ -245,23 +455,121 @@ pub fn loss(
     negatives: Negatives,
     rng: &mut impl Rng,
 ) -> Tensor<1> {
-    let s = scores(model, batch, anywhere, negatives, rng);
+    let images = BatchImages::new(model, batch, anywhere, which.uses_semis());
+    loss_of(model, images, batch, anywhere, which, negatives, rng)
+}
+
+/// [`loss`] of a batch whose images are already network input.
+pub fn loss_of(
+    model: &Model,
+    images: BatchImages,
+    batch: &[Example],
+    anywhere: &[AnywhereTile],
+    which: Loss,
+    negatives: Negatives,
+    rng: &mut impl Rng,
+) -> Tensor<1> {
+    let BatchScores {
+        pos,
+        semi,
+        neg,
+        valid,
+    } = scores_of(
+        model,
+        images,
+        batch,
+        anywhere,
+        negatives,
+        Scoring::Shortcut,
+        rng,
+    );
+    let semi = || semi.expect("a loss that uses semi-positives scores them");
     match which {
         Loss::Triplet {
             alpha,
             semi_positives: false,
-        } => soft_margin_triplet(s.pos, s.neg, s.valid, alpha),
+        } => soft_margin_triplet(pos, neg, valid, alpha),
         // The negatives of an anchor do not contain its pose whichever tile
         // is its positive, so the semi-positive shares them.
         Loss::Triplet {
             alpha,
             semi_positives: true,
         } => soft_margin_triplet(
-            Tensor::cat(vec![s.pos, s.semi], 0),
-            Tensor::cat(vec![s.neg.clone(), s.neg], 0),
-            Tensor::cat(vec![s.valid.clone(), s.valid], 0),
+            Tensor::cat(vec![pos, semi()], 0),
+            Tensor::cat(vec![neg.clone(), neg], 0),
+            Tensor::cat(vec![valid.clone(), valid], 0),
             alpha,
         ),
-        Loss::Trinomial(t) => t.loss(s.pos, s.semi, s.neg, s.valid),
+        Loss::Trinomial(t) => t.loss(pos, semi(), neg, valid),
     }
+}
+
+/// Floating-point operations of one forward pass of [`loss_of`] on a
+/// batch of `b` examples and `a` anywhere tiles: both backbones, the
+/// satellite heads, the ground head at the 1 + d basis poses of each view
+/// and the shortcut's products with every tile. A training step costs about
+/// three times this (the backward pass about twice the forward one).
+pub fn forward_flops(config: &NetConfig, b: usize, a: usize, semis: bool) -> f64 {
+    let (ps, pg) = config.positions();
+    let e = 1 + config.pose.dim();
+    let tiles = ((2 + usize::from(semis)) * b + a) as f64;
+    let bb = &config.backbone;
+    let dim = config.descriptor_dim() as f64;
+    tiles * (bb.flops(config.sat_size) + config.head_flops(ps, 0))
+        + b as f64
+            * (bb.flops(config.ground_size) + e as f64 * config.head_flops(pg, config.pose.dim()))
+        + b as f64 * e as f64 * dim * 2.0 * (tiles + e as f64)
+}
+
+/// Seconds one training step spent in each part (rendering its examples is
+/// timed where it happens: [`crate::sampling::StepInput`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepTimes {
+    /// Choosing each example's hard negative from the pool.
+    pub mining: f64,
+    /// Images to normalized input tensors.
+    pub tensors: f64,
+    /// Both branches, the scores and the loss.
+    pub forward: f64,
+    /// The gradients.
+    pub backward: f64,
+    /// Adam's update.
+    pub optimizer: f64,
+}
+
+/// One optimization step on a batch: forward, backward and Adam at
+/// learning rate `lr`. Returns the updated model and the batch's loss.
+#[allow(clippy::too_many_arguments)]
+pub fn optimize(
+    mut model: Model,
+    opt: &mut ModuleOptimizer,
+    lr: f64,
+    batch: &[Example],
+    anywhere: &[AnywhereTile],
+    which: Loss,
+    negatives: Negatives,
+    rng: &mut impl Rng,
+    times: &mut StepTimes,
+) -> (Model, f32) {
+    let mut clock = Instant::now();
+    let mut lap = |slot: &mut f64| {
+        let now = Instant::now();
+        *slot += (now - clock).as_secs_f64();
+        clock = now;
+    };
+    let images = BatchImages::new(&model, batch, anywhere, which.uses_semis());
+    lap(&mut times.tensors);
+    let l = loss_of(&model, images, batch, anywhere, which, negatives, rng);
+    let value = l
+        .clone()
+        .into_data()
+        .convert::<f32>()
+        .as_slice::<f32>()
+        .expect("f32")[0];
+    lap(&mut times.forward);
+    let grads = GradientsParams::from_grads(l.backward(), &model.net);
+    lap(&mut times.backward);
+    model.net = opt.step(lr, model.net, grads);
+    lap(&mut times.optimizer);
+    (model, value)
 }

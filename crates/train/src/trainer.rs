@@ -1,24 +1,21 @@
-//! The training loop: examples rendered on the fly in parallel, the
+//! The training loop: examples rendered ahead on a worker thread
+//! ([`crate::sampling`]), hard negatives mined ([`crate::mining`]), the
 //! triplet loss then the trinomial loss, Adam, validation recall on a
 //! held-out city, and the final model file.
 
 use crate::checkpoint::{self, CheckpointError};
 use crate::eval::{recall, tile_descriptors, Recall};
 use crate::loss::Trinomial;
-use crate::pairs::{
-    anywhere_tile, example, example_at, road_position, road_position_near, tile, AnywhereTile,
-    Example, PairConfig, VigorExamples,
-};
-use crate::step::{loss, Loss, Negatives};
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use crate::mining::Pool;
+use crate::pairs::{Example, PairConfig, VigorExamples};
+use crate::sampling::{batch_digest, seeded, Prefetch, StepInput};
+use crate::step::{optimize, Loss, Negatives, StepTimes};
+use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::Device;
-use image::RgbImage;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
-use rayon::prelude::*;
 use rewag_geo::{Enu, SearchArea, TileGrid};
-use rewag_net::shortcut::FrameScorer;
-use rewag_net::{preprocess, GroundFrame, Model, NetConfig};
+use rewag_net::{Model, NetConfig};
 use rewag_world::{City, CityConfig, Condition, Style};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -175,6 +172,27 @@ impl TrainConfig {
         }
     }
 
+    /// The loss of step `step` (0-based): triplet, then trinomial.
+    pub fn loss_at(&self, step: usize) -> Loss {
+        if step / self.epoch_steps.max(1) < self.triplet_epochs {
+            Loss::Triplet {
+                alpha: self.triplet_alpha,
+                semi_positives: self.semi_positive_triplets,
+            }
+        } else {
+            Loss::Trinomial(self.trinomial)
+        }
+    }
+
+    /// The negatives every step of this recipe scores.
+    pub fn negatives(&self, source: &ExampleSource) -> Negatives {
+        Negatives {
+            tile_side: matches!(source, ExampleSource::Cities(_)).then_some(self.pairs.tile_side),
+            wrong_offset: self.wrong_offset_negatives,
+            best_offset: self.best_offset_negatives,
+        }
+    }
+
     pub fn checkpoint_dir(&self) -> PathBuf {
         self.checkpoint
             .clone()
@@ -281,11 +299,13 @@ pub fn optimizer() -> ModuleOptimizer {
 }
 
 /// The model on the plain CPU device, for inference and saving without
-/// the autodiff tape.
-fn inference_copy(model: &Model) -> Model {
+/// the autodiff tape (its tensors unwrapped: a clone of the training
+/// model's would record every operation for a backward pass never taken).
+pub fn inference_copy(model: &Model) -> Model {
+    use burn::module::Module;
     Model {
         config: model.config.clone(),
-        net: model.net.clone(),
+        net: model.net.valid(),
         device: Device::flex(),
         similarity_sigma: model.similarity_sigma,
     }
@@ -328,103 +348,6 @@ pub fn training_cities(cfg: &TrainConfig) -> Result<Vec<City>, TrainError> {
             .map_err(|e| TrainError::Config(e.to_string()))
         })
         .collect()
-}
-
-fn seeded(seed: u64, a: u64, b: u64) -> Pcg64Mcg {
-    Pcg64Mcg::seed_from_u64(
-        seed.wrapping_mul(1_000_003)
-            .wrapping_add(a.wrapping_mul(0x9e37_79b9_7f4a_7c15))
-            .wrapping_add(b),
-    )
-}
-
-/// The examples of step `step` (with the index of their city): each has
-/// its own generator, so a batch is the same for any number of threads and
-/// after any resume.
-pub fn batch_at(
-    cfg: &TrainConfig,
-    source: &ExampleSource,
-    step: usize,
-) -> Result<Vec<(usize, Example)>, TrainError> {
-    // The centre of the batch's square, when batches are local.
-    let centre = match source {
-        ExampleSource::Cities(cities) if cfg.batch_area > 0.0 => Some(road_position(
-            &cities[step % cities.len()],
-            &mut seeded(cfg.seed, 5, step as u64),
-        )),
-        _ => None,
-    };
-    (0..cfg.batch)
-        .into_par_iter()
-        .map(|i| {
-            let k = step * cfg.batch + i;
-            let mut rng = seeded(cfg.seed, 1, k as u64);
-            let (c, mut e) = match source {
-                ExampleSource::Cities(cities) => {
-                    // One city per batch: the in-batch negatives are other
-                    // places of the same city, so the network must tell
-                    // places apart, not cities (whose styles differ).
-                    let c = step % cities.len();
-                    let city = &cities[c];
-                    let e = match centre {
-                        Some(centre) => {
-                            let half = cfg.batch_area / 2.0;
-                            let p = road_position_near(city, centre, half, &mut rng);
-                            example_at(city, &cfg.pairs, p, &mut rng)
-                        }
-                        None => example(city, &cfg.pairs, &mut rng),
-                    };
-                    (c, e)
-                }
-                ExampleSource::Vigor(v) => (usize::MAX, v.example(&cfg.pairs, &mut rng)?),
-            };
-            if cfg.fancy_pca > 0.0 {
-                e.ground = crate::fancy_pca::augment(&e.ground, cfg.fancy_pca, &mut rng);
-            }
-            Ok((c, e))
-        })
-        .collect()
-}
-
-/// The anywhere tiles of step `step` (`TrainConfig::anywhere_negatives`),
-/// from the batch's city, each with its own generator as the examples.
-pub fn anywhere_at(cfg: &TrainConfig, source: &ExampleSource, step: usize) -> Vec<AnywhereTile> {
-    let ExampleSource::Cities(cities) = source else {
-        return Vec::new();
-    };
-    let city = &cities[step % cities.len()];
-    (0..cfg.anywhere_negatives)
-        .into_par_iter()
-        .map(|j| {
-            let k = step * cfg.anywhere_negatives + j;
-            anywhere_tile(city, &cfg.pairs, &mut seeded(cfg.seed, 6, k as u64))
-        })
-        .collect()
-}
-
-/// FNV-1a over each example's city, position, heading and tile offsets.
-pub fn batch_digest(batch: &[(usize, Example)]) -> u64 {
-    let mut h = 0xcbf2_9ce4_8422_2325u64;
-    let mut eat = |v: u64| {
-        for b in v.to_le_bytes() {
-            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
-        }
-    };
-    for (c, e) in batch {
-        eat(*c as u64);
-        for v in [
-            e.position.x,
-            e.position.y,
-            e.heading,
-            e.positive_offset[0],
-            e.positive_offset[1],
-            e.semi_offset[0],
-            e.semi_offset[1],
-        ] {
-            eat(v.to_bits());
-        }
-    }
-    h
 }
 
 /// Trains (resuming from the checkpoint when `resume` and one exists) and
@@ -483,7 +406,7 @@ pub fn train(
     let device = Device::flex().autodiff();
     let ckpt = cfg.checkpoint_dir();
     let fingerprint = cfg.fingerprint();
-    let (first, mut model, mut opt) = match resume
+    let (first, model, mut opt) = match resume
         .then(|| checkpoint::load(&ckpt, &fingerprint, &cfg.net, &device))
         .transpose()?
         .flatten()
@@ -507,79 +430,49 @@ pub fn train(
     let mut last = None;
     let mut pool = None;
     let start = std::time::Instant::now();
-    for step in first..total {
-        let epoch = step / cfg.epoch_steps;
-        if let (ExampleSource::Cities(cities), true) = (&source, cfg.mining_pool > 0) {
-            if step % cfg.epoch_steps == 0 || pool.is_none() {
-                let plain = inference_copy(&model);
-                pool = Some(Pool::draw(&plain, cities, cfg, epoch));
+    let model = std::thread::scope(|scope| -> Result<Model, TrainError> {
+        let mut model = model;
+        let prefetch = Prefetch::start(scope, cfg, &source, first..total, PREFETCH_DEPTH);
+        for step in first..total {
+            let epoch = step / cfg.epoch_steps;
+            if let (ExampleSource::Cities(cities), true) = (&source, cfg.mining_pool > 0) {
+                if step % cfg.epoch_steps == 0 || pool.is_none() {
+                    let plain = inference_copy(&model);
+                    pool = Some(Pool::draw(&plain, cities, cfg, epoch));
+                }
             }
-        }
-        let mut batch = batch_at(cfg, &source, step)?;
-        let digest = batch_digest(&batch);
-        if let Some(pool) = &pool {
-            let plain = inference_copy(&model);
-            pool.mine(
-                &plain,
-                &mut batch,
-                cfg,
-                &mut seeded(cfg.seed, 3, step as u64),
-            );
-        }
-        let batch: Vec<Example> = batch.into_iter().map(|(_, e)| e).collect();
-        let anywhere = anywhere_at(cfg, &source, step);
-        let which = if epoch < cfg.triplet_epochs {
-            Loss::Triplet {
-                alpha: cfg.triplet_alpha,
-                semi_positives: cfg.semi_positive_triplets,
-            }
-        } else {
-            Loss::Trinomial(cfg.trinomial)
-        };
-        let negatives = Negatives {
-            tile_side: matches!(source, ExampleSource::Cities(_)).then_some(cfg.pairs.tile_side),
-            wrong_offset: cfg.wrong_offset_negatives,
-            best_offset: cfg.best_offset_negatives,
-        };
-        let l = loss(
-            &model,
-            &batch,
-            &anywhere,
-            which,
-            negatives,
-            &mut seeded(cfg.seed, 2, step as u64),
-        );
-        let value = l
-            .clone()
-            .into_data()
-            .convert::<f32>()
-            .as_slice::<f32>()
-            .expect("f32")[0];
-        let grads = GradientsParams::from_grads(l.backward(), &model.net);
-        model.net = opt.step(cfg.learning_rate_at(step), model.net, grads);
-        report(Event::Step {
-            step: step + 1,
-            total,
-            loss: value,
-            seconds: start.elapsed().as_secs_f64(),
-            batch: digest,
-        });
-        if (step + 1) % cfg.epoch_steps == 0 || step + 1 == total {
-            if cfg.validation_queries > 0 {
-                let r = validate(&model, cfg, &val);
-                report(Event::Validation {
-                    step: step + 1,
-                    recall: r,
-                });
-                last = Some(r);
-            }
-            checkpoint::save(&ckpt, step + 1, &fingerprint, &model, &opt)?;
-            report(Event::Checkpoint {
+            let input = prefetch
+                .next()
+                .expect("the prefetch worker renders every step until dropped")?;
+            debug_assert_eq!(input.step, step);
+            let (next, value, digest, _) =
+                train_step(cfg, &source, pool.as_ref(), model, &mut opt, input);
+            model = next;
+            report(Event::Step {
                 step: step + 1,
-                path: ckpt.clone(),
+                total,
+                loss: value,
+                seconds: start.elapsed().as_secs_f64(),
+                batch: digest,
             });
+            if (step + 1) % cfg.epoch_steps == 0 || step + 1 == total {
+                if cfg.validation_queries > 0 {
+                    let r = validate(&model, cfg, &val);
+                    report(Event::Validation {
+                        step: step + 1,
+                        recall: r,
+                    });
+                    last = Some(r);
+                }
+                checkpoint::save(&ckpt, step + 1, &fingerprint, &model, &opt)?;
+                report(Event::Checkpoint {
+                    step: step + 1,
+                    path: ckpt.clone(),
+                });
+            }
         }
-    }
+        Ok(model)
+    })?;
     if let Some(dir) = cfg.out.parent() {
         std::fs::create_dir_all(dir).map_err(|source| {
             rewag_net::ModelError::Weights(rewag_net::weights::WeightError::Io {
@@ -595,96 +488,53 @@ pub fn train(
     Ok(last)
 }
 
-/// The hard-negative pool of one epoch: tiles of the training cities
-/// (centred near roads, or anywhere with `mining_anywhere`), with the
-/// current model's descriptors.
-struct Pool {
-    tiles: Vec<(usize, Enu, RgbImage)>,
-    descriptors: Vec<f32>,
-}
+/// Steps rendered ahead of the one training.
+const PREFETCH_DEPTH: usize = 2;
 
-impl Pool {
-    fn draw(model: &Model, cities: &[City], cfg: &TrainConfig, epoch: usize) -> Self {
-        let t = cfg.pairs.tile_side;
-        let tiles: Vec<(usize, Enu, RgbImage)> = (0..cfg.mining_pool)
-            .into_par_iter()
-            .map(|k| {
-                let mut rng = seeded(cfg.seed, 4 + epoch as u64, k as u64);
-                let c = k % cities.len();
-                if cfg.mining_anywhere {
-                    let a = anywhere_tile(&cities[c], &cfg.pairs, &mut rng);
-                    return (c, a.centre, a.image);
-                }
-                let p = road_position(&cities[c], &mut rng);
-                let centre = Enu::new(
-                    p.x + rng.random_range(-0.5..0.5) * t,
-                    p.y + rng.random_range(-0.5..0.5) * t,
-                );
-                (c, centre, tile(&cities[c], &cfg.pairs, centre))
-            })
-            .collect();
-        let c = &model.config;
-        let mut descriptors = Vec::with_capacity(tiles.len() * c.descriptor_dim());
-        for chunk in tiles.chunks(64) {
-            let refs: Vec<&RgbImage> = chunk.iter().map(|(_, _, img)| img).collect();
-            descriptors.extend(model.tile_descriptors(&refs));
-        }
-        Self { tiles, descriptors }
+/// One training step on a rendered input: each example's hard negative
+/// mined from `pool` (when given) with the current model, then forward,
+/// backward and Adam. Returns the updated model, the loss, the digest of
+/// the examples as drawn (before mining) and where the time went.
+pub fn train_step(
+    cfg: &TrainConfig,
+    source: &ExampleSource,
+    pool: Option<&Pool>,
+    model: Model,
+    opt: &mut ModuleOptimizer,
+    input: StepInput,
+) -> (Model, f32, u64, StepTimes) {
+    let StepInput {
+        step,
+        mut batch,
+        anywhere,
+        ..
+    } = input;
+    let mut times = StepTimes::default();
+    let digest = batch_digest(&batch);
+    if let Some(pool) = pool {
+        let clock = std::time::Instant::now();
+        let plain = inference_copy(&model);
+        pool.mine(
+            &plain,
+            &mut batch,
+            cfg,
+            &mut seeded(cfg.seed, 3, step as u64),
+        );
+        times.mining = clock.elapsed().as_secs_f64();
     }
-
-    /// Replaces each example's hard negative by the pool tile of its own
-    /// city it scores highest (at a random in-tile offset, as a particle
-    /// there would see it), among tiles at least a tile side from its pose.
-    fn mine(
-        &self,
-        model: &Model,
-        batch: &mut [(usize, Example)],
-        cfg: &TrainConfig,
-        rng: &mut impl Rng,
-    ) {
-        let c = &model.config;
-        let dim = c.descriptor_dim();
-        let t = cfg.pairs.tile_side;
-        let grounds: Vec<&RgbImage> = batch.iter().map(|(_, e)| &e.ground).collect();
-        let features = model.net.ground_backbone.forward(preprocess::batch(
-            &grounds,
-            c.ground_size,
-            c.normalization,
-            &model.device,
-        ));
-        let [b, ch, h, w] = features.dims();
-        let features = features.reshape([b, ch, h * w]);
-        for (i, (city, e)) in batch.iter_mut().enumerate() {
-            let frame = GroundFrame {
-                features: features.clone().narrow(0, i, 1).reshape([ch, h * w]),
-            };
-            let scorer = FrameScorer::new(model.pose_basis(&frame));
-            let u = c.pose.encode(
-                e.heading as f32,
-                rng.random_range(-0.5..0.5),
-                rng.random_range(-0.5..0.5),
-            );
-            let best = self
-                .tiles
-                .iter()
-                .enumerate()
-                .filter(|(_, (pc, centre, _))| {
-                    *pc == *city
-                        && (centre.x - e.position.x)
-                            .abs()
-                            .max((centre.y - e.position.y).abs())
-                            >= t
-                })
-                .map(|(j, _)| {
-                    let coef = scorer.tile(&self.descriptors[j * dim..(j + 1) * dim]);
-                    (j, scorer.similarity(&coef, u))
-                })
-                .max_by(|a, b| a.1.total_cmp(&b.1));
-            if let Some((j, _)) = best {
-                e.hard = self.tiles[j].2.clone();
-            }
-        }
-    }
+    let batch: Vec<Example> = batch.into_iter().map(|(_, e)| e).collect();
+    let (model, loss) = optimize(
+        model,
+        opt,
+        cfg.learning_rate_at(step),
+        &batch,
+        &anywhere,
+        cfg.loss_at(step),
+        cfg.negatives(source),
+        &mut seeded(cfg.seed, 2, step as u64),
+        &mut times,
+    );
+    (model, loss, digest, times)
 }
 
 #[cfg(test)]

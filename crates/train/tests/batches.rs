@@ -9,8 +9,9 @@ use rand_pcg::Pcg64Mcg;
 use rewag_geo::Enu;
 use rewag_net::{Model, NetConfig};
 use rewag_train::pairs::{example_at, on_road, tile, AnywhereTile, Example, PairConfig};
+use rewag_train::sampling::{anywhere_at, batch_at};
 use rewag_train::step::{scores, Negatives};
-use rewag_train::trainer::{anywhere_at, batch_at, ExampleSource, TrainConfig};
+use rewag_train::trainer::{ExampleSource, TrainConfig};
 use rewag_world::{City, CityConfig, Style};
 
 fn city() -> City {
@@ -250,7 +251,11 @@ fn semi_margin(model: &Model, batch: &[Example]) -> f32 {
         &mut Pcg64Mcg::seed_from_u64(5),
     );
     let [b, m] = s.neg.dims();
-    let (semi, neg, valid) = (values(s.semi), values(s.neg), values(s.valid));
+    let (semi, neg, valid) = (
+        values(s.semi.expect("scores() scores the semi-positives")),
+        values(s.neg),
+        values(s.valid),
+    );
     (0..b)
         .map(|i| {
             let best = (0..m)

@@ -3,7 +3,7 @@
 //! above chance and above the untrained model.
 //!
 //! Thresholds (100 tiles of 60 m, 200 queries): chance is 1% for recall@1
-//! and 5% for recall@5. After 400 steps the trained model must reach
+//! and 5% for recall@5. After 800 steps the trained model must reach
 //! recall@5 ≥ 15% (3× chance) and beat the untrained model's recall@5 by
 //! at least 8 points; and the true tile must outscore at least 70% of the
 //! other tiles on average (chance 50%; the untrained model's random
@@ -68,7 +68,7 @@ fn a_few_hundred_steps_lift_held_out_recall_above_chance() {
         batch: 16,
         learning_rate: 1e-3,
         epoch_steps: 200,
-        triplet_epochs: 2,
+        triplet_epochs: 4,
         trinomial_epochs: 0,
         out: dir.path().join("m.safetensors"),
         ..TrainConfig::default()

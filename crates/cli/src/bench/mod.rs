@@ -14,6 +14,8 @@ use rewag_geo::Enu;
 use std::hint::black_box;
 use std::time::Instant;
 
+mod training;
+
 #[derive(Args, Debug)]
 pub struct BenchArgs {
     #[command(subcommand)]
@@ -32,25 +34,36 @@ enum BenchTarget {
         #[arg(long, default_value_t = 31)]
         steps: usize,
     },
+    /// One training step of a recipe, split into its parts (rendering the
+    /// examples, mining, tensors, forward, backward, Adam), with its FLOPs
+    /// and a reference matrix product of the same FLOPs.
+    Train(training::TrainBenchArgs),
+}
+
+/// The median of a set of timings.
+pub(crate) fn median(mut t: Vec<f64>) -> f64 {
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
 }
 
 /// Median of `runs` timings of `f`, in milliseconds.
-fn median_ms(runs: usize, mut f: impl FnMut()) -> f64 {
+pub(crate) fn median_ms(runs: usize, mut f: impl FnMut()) -> f64 {
     f(); // warm-up: buffers allocated, caches filled
-    let mut t: Vec<f64> = (0..runs)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
+    median(
+        (0..runs)
+            .map(|_| {
+                let s = Instant::now();
+                f();
+                s.elapsed().as_secs_f64() * 1e3
+            })
+            .collect(),
+    )
 }
 
 pub fn run(args: BenchArgs) -> Result<()> {
     match args.what {
         BenchTarget::Filter { particles, steps } => bench_filter(&particles, steps),
+        BenchTarget::Train(a) => training::run(a),
     }
 }
 
@@ -93,6 +106,6 @@ fn bench_filter(counts: &[usize], steps: usize) -> Result<()> {
     Ok(())
 }
 
-fn rayon_threads() -> usize {
+pub(crate) fn rayon_threads() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }

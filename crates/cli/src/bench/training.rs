@@ -1,0 +1,202 @@
+//! `rewag bench train`: where the time of one training step goes.
+//!
+//! Each timed step renders its examples on the spot (the training loop
+//! renders them ahead on a worker thread) and runs the same
+//! [`train_step`] as `rewag train`. The reference is one plain matrix
+//! product of the step's FLOPs through the `gemm` crate on every core: the
+//! ratio says how far the step is from what this machine computes.
+
+use super::{median, rayon_threads};
+use anyhow::{bail, Result};
+use burn::tensor::Device;
+use clap::Args;
+use rewag_net::Model;
+use rewag_train::mining::Pool;
+use rewag_train::sampling::StepInput;
+use rewag_train::step::{forward_flops, StepTimes};
+use rewag_train::trainer::{inference_copy, optimizer, train_step, ExampleSource};
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Args, Debug)]
+pub struct TrainBenchArgs {
+    /// The training recipe (TOML) whose step to time.
+    #[arg(long)]
+    config: PathBuf,
+    /// Override the recipe's batch size.
+    #[arg(long)]
+    batch: Option<usize>,
+    /// Override the recipe's number of training cities (fewer build faster;
+    /// a step's cost does not depend on it).
+    #[arg(long)]
+    cities: Option<usize>,
+    /// Timed steps (after one untimed warm-up step); the median is reported.
+    #[arg(long, default_value_t = 11)]
+    steps: usize,
+}
+
+/// The CPU's name and the vector extensions the kernels can use.
+pub(crate) fn cpu() -> String {
+    let name = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    #[cfg(target_arch = "x86_64")]
+    let ext = {
+        let mut v = Vec::new();
+        if std::arch::is_x86_feature_detected!("avx2") {
+            v.push("AVX2");
+        }
+        if std::arch::is_x86_feature_detected!("fma") {
+            v.push("FMA");
+        }
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            v.push("AVX-512");
+        }
+        v.join(", ")
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let ext = String::new();
+    format!("{name} ({ext})")
+}
+
+/// Milliseconds of one n × n by n × n product through `gemm` on every core
+/// (median of `runs`).
+fn gemm_ms(n: usize, runs: usize) -> f64 {
+    let a = vec![1.0f32; n * n];
+    let b = vec![0.5f32; n * n];
+    let mut c = vec![0.0f32; n * n];
+    super::median_ms(runs, || unsafe {
+        // SAFETY: a, b and c are n × n row-major buffers that outlive the call.
+        gemm::gemm(
+            n,
+            n,
+            n,
+            c.as_mut_ptr(),
+            1,
+            n as isize,
+            false,
+            a.as_ptr(),
+            1,
+            n as isize,
+            b.as_ptr(),
+            1,
+            n as isize,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::Rayon(0),
+        );
+    })
+}
+
+pub fn run(a: TrainBenchArgs) -> Result<()> {
+    if a.steps == 0 {
+        bail!("--steps must be at least 1");
+    }
+    let mut cfg = crate::train::load_config(&a.config)?;
+    if let Some(b) = a.batch {
+        if b < 2 {
+            bail!("--batch must be at least 2 (in-batch negatives)");
+        }
+        cfg.batch = b;
+    }
+    if let Some(c) = a.cities {
+        cfg.cities = c.max(1);
+    }
+    println!("cpu: {}, {} threads", cpu(), rayon_threads());
+    let source = ExampleSource::open(&cfg)?;
+    let device = Device::flex().autodiff();
+    let mut model = Model::new(cfg.net.clone(), &device, cfg.seed)?;
+    let mut opt = optimizer();
+    let pool = match (&source, cfg.mining_pool > 0) {
+        (ExampleSource::Cities(cities), true) => {
+            let t = Instant::now();
+            let pool = Pool::draw(&inference_copy(&model), cities, &cfg, 0);
+            println!(
+                "mining pool of {} tiles (once per epoch of {} steps): {:.0} ms",
+                cfg.mining_pool,
+                cfg.epoch_steps,
+                t.elapsed().as_secs_f64() * 1e3
+            );
+            Some(pool)
+        }
+        _ => None,
+    };
+    let semis = (0..cfg.total_steps()).any(|s| cfg.loss_at(s).uses_semis());
+    let flops = 3.0 * forward_flops(&cfg.net, cfg.batch, cfg.anywhere_negatives, semis);
+    println!(
+        "{}: batch {}, {} anywhere tiles, tiles {}×{} px → {:?}, views {:?}",
+        a.config.display(),
+        cfg.batch,
+        cfg.anywhere_negatives,
+        cfg.pairs.tile_px,
+        cfg.pairs.tile_px,
+        cfg.net.sat_size,
+        cfg.net.ground_size
+    );
+    let (mut render, mut parts) = (Vec::new(), Vec::<StepTimes>::new());
+    let mut whole = Vec::new();
+    for step in 0..=a.steps {
+        let t = Instant::now();
+        let input = StepInput::render(&cfg, &source, step)?;
+        let r = input.render_seconds;
+        let (next, loss, _, times) =
+            train_step(&cfg, &source, pool.as_ref(), model, &mut opt, input);
+        model = next;
+        if !loss.is_finite() {
+            bail!("step {step}: the loss is {loss}");
+        }
+        if step > 0 {
+            render.push(r * 1e3);
+            parts.push(times);
+            whole.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    let part = |f: fn(&StepTimes) -> f64| median(parts.iter().map(|t| f(t) * 1e3).collect());
+    let network: Vec<f64> = whole.iter().zip(&render).map(|(w, r)| w - r).collect();
+    let net_ms = median(network);
+    let whole_ms = median(whole);
+    println!("{:<34} {:>10}", "part of a step", "median ms");
+    for (name, ms) in [
+        ("render examples and tiles", median(render)),
+        ("mine hard negatives", part(|t| t.mining)),
+        ("images to tensors", part(|t| t.tensors)),
+        ("forward (both branches, loss)", part(|t| t.forward)),
+        ("backward", part(|t| t.backward)),
+        ("optimizer (Adam)", part(|t| t.optimizer)),
+    ] {
+        println!("{name:<34} {ms:>10.1}");
+    }
+    println!("{:<34} {whole_ms:>10.1}", "whole step, rendered inline");
+    println!("{:<34} {net_ms:>10.1}", "whole step, rendered ahead");
+    let gflops = |ms: f64| flops / (ms * 1e-3) / 1e9;
+    println!(
+        "FLOPs per step ≈ {:.2} G (3 × forward): {:.1} GFLOP/s rendered ahead, {:.1} inline",
+        flops / 1e9,
+        gflops(net_ms),
+        gflops(whole_ms)
+    );
+    // The reference: a square product of (about) the same FLOPs.
+    let n = ((flops / 2.0).cbrt() / 64.0).round().max(1.0) as usize * 64;
+    let ref_flops = 2.0 * (n as f64).powi(3);
+    let ref_ms = gemm_ms(n, 5) * flops / ref_flops;
+    println!(
+        "reference: gemm {n}×{n}×{n} scaled to the step's FLOPs: {ref_ms:.1} ms ({:.1} GFLOP/s); step / reference = {:.1}×",
+        gflops(ref_ms),
+        net_ms / ref_ms
+    );
+    println!(
+        "steps/s: {:.2} rendered ahead, {:.2} inline",
+        1e3 / net_ms,
+        1e3 / whole_ms
+    );
+    Ok(())
+}

@@ -1,0 +1,134 @@
+//! Hard-negative mining: a pool of tiles described by the current model at
+//! the start of each epoch, from which each example takes the tile it
+//! scores highest among those that do not contain its pose.
+
+use crate::pairs::{anywhere_tile, road_position, tile, Example};
+use crate::sampling::seeded;
+use crate::step::view_basis;
+use crate::trainer::TrainConfig;
+use burn::tensor::{Tensor, TensorData};
+use image::RgbImage;
+use rand::Rng;
+use rayon::prelude::*;
+use rewag_geo::Enu;
+use rewag_net::{preprocess, Model};
+use rewag_world::City;
+
+/// The hard-negative pool of one epoch: tiles of the training cities
+/// (centred near roads, or anywhere with `mining_anywhere`), with the
+/// current model's descriptors.
+pub struct Pool {
+    pub(crate) tiles: Vec<(usize, Enu, RgbImage)>,
+    /// [tiles, D], unit rows.
+    descriptors: Tensor<2>,
+}
+
+impl Pool {
+    pub fn draw(model: &Model, cities: &[City], cfg: &TrainConfig, epoch: usize) -> Self {
+        let t = cfg.pairs.tile_side;
+        let tiles: Vec<(usize, Enu, RgbImage)> = (0..cfg.mining_pool)
+            .into_par_iter()
+            .map(|k| {
+                let mut rng = seeded(cfg.seed, 4 + epoch as u64, k as u64);
+                let c = k % cities.len();
+                if cfg.mining_anywhere {
+                    let a = anywhere_tile(&cities[c], &cfg.pairs, &mut rng);
+                    return (c, a.centre, a.image);
+                }
+                let p = road_position(&cities[c], &mut rng);
+                let centre = Enu::new(
+                    p.x + rng.random_range(-0.5..0.5) * t,
+                    p.y + rng.random_range(-0.5..0.5) * t,
+                );
+                (c, centre, tile(&cities[c], &cfg.pairs, centre))
+            })
+            .collect();
+        let c = &model.config;
+        let mut descriptors = Vec::with_capacity(tiles.len() * c.descriptor_dim());
+        for chunk in tiles.chunks(64) {
+            let refs: Vec<&RgbImage> = chunk.iter().map(|(_, _, img)| img).collect();
+            descriptors.extend(model.tile_descriptors(&refs));
+        }
+        let descriptors = Tensor::from_data(
+            TensorData::new(descriptors, [tiles.len(), c.descriptor_dim()]),
+            &model.device,
+        );
+        Self { tiles, descriptors }
+    }
+
+    /// Replaces each example's hard negative by the pool tile of its own
+    /// city it scores highest (at a random in-tile offset, as a particle
+    /// there would see it), among tiles at least a tile side from its pose.
+    pub fn mine(
+        &self,
+        model: &Model,
+        batch: &mut [(usize, Example)],
+        cfg: &TrainConfig,
+        rng: &mut impl Rng,
+    ) {
+        let c = &model.config;
+        let t = cfg.pairs.tile_side;
+        let grounds: Vec<&RgbImage> = batch.iter().map(|(_, e)| &e.ground).collect();
+        let features = model.net.ground_backbone.forward(preprocess::batch(
+            &grounds,
+            c.ground_size,
+            c.normalization,
+            &model.device,
+        ));
+        let [b, ch, h, w] = features.dims();
+        let d = c.pose.dim();
+        let e = 1 + d;
+        // Every view's affine descriptor against every pool tile at once
+        // (the shortcut of DESIGN.md §3): ⟨g0, ŝ⟩, Gᵀŝ and the Gram matrix
+        // of [g0 | G] that gives ‖g(u)‖.
+        let basis = view_basis(model, features.reshape([b, ch, h * w]));
+        let gram = values(basis.clone().matmul(basis.clone().swap_dims(1, 2)));
+        let n = self.tiles.len();
+        let coef = values(
+            basis
+                .reshape([b * e, c.descriptor_dim()])
+                .matmul(self.descriptors.clone().transpose()),
+        ); // [B·e, tiles]
+        for (i, (city, ex)) in batch.iter_mut().enumerate() {
+            let u = c.pose.encode(
+                ex.heading as f32,
+                rng.random_range(-0.5..0.5),
+                rng.random_range(-0.5..0.5),
+            );
+            let ut: Vec<f32> = std::iter::once(1.0).chain(u[..d].iter().copied()).collect();
+            let g = &gram[i * e * e..(i + 1) * e * e];
+            let q: f32 = (0..e)
+                .map(|r| ut[r] * (0..e).map(|s| g[r * e + s] * ut[s]).sum::<f32>())
+                .sum();
+            let norm = q.sqrt().max(1e-12);
+            let rows = &coef[i * e * n..(i + 1) * e * n];
+            let best = self
+                .tiles
+                .iter()
+                .enumerate()
+                .filter(|(_, (pc, centre, _))| {
+                    *pc == *city
+                        && (centre.x - ex.position.x)
+                            .abs()
+                            .max((centre.y - ex.position.y).abs())
+                            >= t
+                })
+                .map(|(j, _)| {
+                    let num: f32 = (0..e).map(|r| ut[r] * rows[r * n + j]).sum();
+                    (j, num / norm)
+                })
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((j, _)) = best {
+                ex.hard = self.tiles[j].2.clone();
+            }
+        }
+    }
+}
+
+fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .as_slice::<f32>()
+        .expect("f32")
+        .to_vec()
+}
