@@ -98,6 +98,14 @@ pub struct EvalArgs {
     /// protocol, or 1, the tile centre only.
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..=9))]
     retrieval_offsets: u16,
+    /// Horizontal FOV of the `retrieval` views, degrees (the paper's
+    /// training views are 90°, its Boston camera 72°).
+    #[arg(long, default_value_t = 90.0)]
+    retrieval_fov: f64,
+    /// Lighting of the `retrieval` views, comma-separated: sunny, overcast,
+    /// dusk (one table row per model and condition).
+    #[arg(long, value_delimiter = ',', default_value = "sunny,overcast")]
+    retrieval_condition: Vec<Condition>,
     /// Distance between tile centres, metres, of the localization database
     /// and of the grids σ is calibrated and retrieval measured on (default:
     /// the 60 m tile side, the paper's non-overlapping grid; 30 keeps every
@@ -525,6 +533,11 @@ pub fn run(a: EvalArgs) -> Result<()> {
 /// the best of an N × N grid of in-tile offsets (`--retrieval-offsets`,
 /// 3 by default; see `rewag_train::eval`).
 fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
+    anyhow::ensure!(
+        (1.0..180.0).contains(&a.retrieval_fov),
+        "--retrieval-fov must be in 1…180 degrees (a pinhole view), got {}",
+        a.retrieval_fov
+    );
     let test = HeldOutCity::new(
         a.retrieval_seed,
         a.retrieval_style,
@@ -548,7 +561,7 @@ fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
     }
     let top = rewag_train::eval::top_one_percent(grid.len());
     println!(
-        "{} city seed {}, {} km: {} tiles of 60 m{} (1% = {top} tile{}), {} view{} at 90° FOV; pose-aware tiles at the best of {n}×{n} offsets",
+        "{} city seed {}, {} km: {} tiles of 60 m{} (1% = {top} tile{}), {} view{} at {}° FOV; pose-aware tiles at the best of {n}×{n} offsets",
         format!("{:?}", a.retrieval_style).to_lowercase(),
         a.retrieval_seed,
         a.retrieval_size_km,
@@ -561,6 +574,7 @@ fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
         if top == 1 { "" } else { "s" },
         a.queries,
         if a.queries == 1 { "" } else { "s" },
+        a.retrieval_fov,
         n = a.retrieval_offsets
     );
     println!(
@@ -569,12 +583,12 @@ fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
     println!("|---|---|---|---|---|---|---|---|---|");
     for (name, model) in &models {
         let tiles = test.tiles(model);
-        for condition in [Condition::Sunny, Condition::Overcast] {
+        for &condition in &a.retrieval_condition {
             let r = test.recall(
                 model,
                 &tiles,
                 a.queries,
-                (90.0, condition, usize::from(a.retrieval_offsets)),
+                (a.retrieval_fov, condition, usize::from(a.retrieval_offsets)),
                 2024,
             );
             println!(

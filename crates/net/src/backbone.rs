@@ -66,10 +66,13 @@ impl ConvStack {
     /// [B, 3, H, W] → [B, C, H/r, W/r].
     pub fn forward(&self, mut x: Tensor<4>) -> Tensor<4> {
         for (conv, &pool) in self.convs.iter().zip(&self.pool_after) {
-            x = relu(conv.forward(x));
+            x = conv.forward(x);
+            // ReLU after the pool: max commutes with it exactly (values and
+            // gradients alike), on a quarter of the elements.
             if pool {
                 x = max_pool2d(x, MaxPoolOptions::new([2, 2]));
             }
+            x = relu(x);
         }
         x
     }

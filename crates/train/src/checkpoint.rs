@@ -10,6 +10,7 @@
 //! optimizer record is keyed by). It is written beside the old one and
 //! swapped in by renames, so a kill never leaves a half-written checkpoint.
 
+use crate::step::Temperature;
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
 use burn::optim::{ModuleOptimizer, OptimizerRecord};
 use burn::tensor::{Bytes, Device, Tensor};
@@ -47,6 +48,10 @@ struct State {
     fingerprint: String,
     /// Parameter ids in module visiting order.
     param_ids: Vec<u64>,
+    /// InfoNCE's learnt temperature (absent in checkpoints of recipes
+    /// without it, and of versions before it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    temperature: Option<Temperature>,
 }
 
 /// What a checkpoint restores.
@@ -54,6 +59,7 @@ pub struct Resumed {
     pub step: usize,
     pub model: Model,
     pub optimizer: ModuleOptimizer,
+    pub temperature: Temperature,
 }
 
 struct CollectIds(Vec<u64>);
@@ -94,6 +100,7 @@ pub fn save(
     fingerprint: &str,
     model: &Model,
     optimizer: &ModuleOptimizer,
+    temperature: Option<&Temperature>,
 ) -> Result<(), CheckpointError> {
     let tmp = sibling(dir, ".tmp");
     let old = sibling(dir, ".old");
@@ -117,6 +124,7 @@ pub fn save(
         step,
         fingerprint: fingerprint.to_string(),
         param_ids: ids.0,
+        temperature: temperature.copied(),
     };
     let st = tmp.join("state.json");
     std::fs::write(
@@ -195,5 +203,6 @@ pub fn load(
         step: state.step,
         model,
         optimizer,
+        temperature: state.temperature.unwrap_or_default(),
     }))
 }

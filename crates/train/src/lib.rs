@@ -3,6 +3,7 @@
 //! trinomial losses ([`loss`]), Fancy PCA colour augmentation
 //! ([`fancy_pca`]) and one optimization step ([`step`]).
 
+pub mod augment;
 pub mod checkpoint;
 pub mod eval;
 pub mod fancy_pca;

@@ -127,6 +127,9 @@ pub fn batch_at(
             if cfg.fancy_pca > 0.0 {
                 e.ground = crate::fancy_pca::augment(&e.ground, cfg.fancy_pca, &mut rng);
             }
+            if !cfg.photometric.is_off() {
+                e.ground = crate::augment::augment(&e.ground, &cfg.photometric, &mut rng);
+            }
             Ok((c, e))
         })
         .collect()

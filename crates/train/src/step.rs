@@ -1,6 +1,6 @@
 //! One training step on a batch of examples.
 
-use crate::loss::{soft_margin_triplet, Trinomial};
+use crate::loss::{info_nce, soft_margin_triplet, Trinomial};
 use crate::pairs::{AnywhereTile, Example};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Tensor, TensorData};
@@ -20,6 +20,52 @@ pub enum Loss {
         semi_positives: bool,
     },
     Trinomial(Trinomial),
+    /// Symmetric InfoNCE with label smoothing and a learnt temperature
+    /// ([`crate::loss::info_nce`], [`Temperature`]).
+    InfoNce {
+        smoothing: f64,
+    },
+}
+
+/// InfoNCE's learnt logit scale e^t, updated by an Adam of its own: it
+/// lives outside the network, as nothing at inference uses it. CLIP's
+/// start t = ln(1/0.07) and ceiling e^t ≤ 100.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Temperature {
+    pub log_scale: f64,
+    /// Adam's moments and step count.
+    m: f64,
+    v: f64,
+    steps: u64,
+}
+
+impl Default for Temperature {
+    fn default() -> Self {
+        Self {
+            log_scale: (1.0f64 / 0.07).ln(),
+            m: 0.0,
+            v: 0.0,
+            steps: 0,
+        }
+    }
+}
+
+impl Temperature {
+    /// The largest log scale (CLIP clips e^t at 100).
+    pub const MAX_LOG_SCALE: f64 = 4.605_170_185_988_092;
+
+    /// One Adam step (burn's defaults: β = 0.9, 0.999, ε = 1e-5) on the
+    /// gradient of the loss with respect to t.
+    pub fn update(&mut self, grad: f64, lr: f64) {
+        let (b1, b2, eps) = (0.9, 0.999, 1e-5);
+        self.steps += 1;
+        self.m = b1 * self.m + (1.0 - b1) * grad;
+        self.v = b2 * self.v + (1.0 - b2) * grad * grad;
+        let n = self.steps as i32;
+        let m = self.m / (1.0 - b1.powi(n));
+        let v = self.v / (1.0 - b2.powi(n));
+        self.log_scale = (self.log_scale - lr * m / (v.sqrt() + eps)).min(Self::MAX_LOG_SCALE);
+    }
 }
 
 impl Loss {
@@ -30,7 +76,7 @@ impl Loss {
             Self::Triplet {
                 semi_positives: false,
                 ..
-            }
+            } | Self::InfoNce { .. }
         )
     }
 }
@@ -469,12 +515,7 @@ pub fn loss_of(
     negatives: Negatives,
     rng: &mut impl Rng,
 ) -> Tensor<1> {
-    let BatchScores {
-        pos,
-        semi,
-        neg,
-        valid,
-    } = scores_of(
+    let s = scores_of(
         model,
         images,
         batch,
@@ -483,6 +524,18 @@ pub fn loss_of(
         Scoring::Shortcut,
         rng,
     );
+    loss_from(which, s, None)
+}
+
+/// The loss of a batch's scores; InfoNCE at the logit scale `scale` ([1]),
+/// or without one at its initial scale ([`Temperature::default`]).
+pub fn loss_from(which: Loss, s: BatchScores, scale: Option<Tensor<1>>) -> Tensor<1> {
+    let BatchScores {
+        pos,
+        semi,
+        neg,
+        valid,
+    } = s;
     let semi = || semi.expect("a loss that uses semi-positives scores them");
     match which {
         Loss::Triplet {
@@ -501,6 +554,13 @@ pub fn loss_of(
             alpha,
         ),
         Loss::Trinomial(t) => t.loss(pos, semi(), neg, valid),
+        Loss::InfoNce { smoothing } => {
+            let scale = scale.unwrap_or_else(|| {
+                let t = Temperature::default().log_scale.exp() as f32;
+                Tensor::from_data(TensorData::new(vec![t], [1]), &pos.device())
+            });
+            info_nce(pos, neg, valid, scale, smoothing)
+        }
     }
 }
 
@@ -548,6 +608,7 @@ pub fn optimize(
     anywhere: &[AnywhereTile],
     which: Loss,
     negatives: Negatives,
+    temperature: &mut Temperature,
     rng: &mut impl Rng,
     times: &mut StepTimes,
 ) -> (Model, f32) {
@@ -559,7 +620,24 @@ pub fn optimize(
     };
     let images = BatchImages::new(&model, batch, anywhere, which.uses_semis());
     lap(&mut times.tensors);
-    let l = loss_of(&model, images, batch, anywhere, which, negatives, rng);
+    let s = scores_of(
+        &model,
+        images,
+        batch,
+        anywhere,
+        negatives,
+        Scoring::Shortcut,
+        rng,
+    );
+    // InfoNCE's temperature, as a leaf whose gradient Adam follows.
+    let log_scale = matches!(which, Loss::InfoNce { .. }).then(|| {
+        Tensor::<1>::from_data(
+            TensorData::new(vec![temperature.log_scale as f32], [1]),
+            &model.device,
+        )
+        .require_grad()
+    });
+    let l = loss_from(which, s, log_scale.clone().map(Tensor::exp));
     let value = l
         .clone()
         .into_data()
@@ -567,7 +645,16 @@ pub fn optimize(
         .as_slice::<f32>()
         .expect("f32")[0];
     lap(&mut times.forward);
-    let grads = GradientsParams::from_grads(l.backward(), &model.net);
+    let grads = l.backward();
+    if let Some(g) = log_scale.and_then(|t| t.grad(&grads)) {
+        let g = g
+            .into_data()
+            .convert::<f32>()
+            .as_slice::<f32>()
+            .expect("f32")[0];
+        temperature.update(f64::from(g), lr);
+    }
+    let grads = GradientsParams::from_grads(grads, &model.net);
     lap(&mut times.backward);
     model.net = opt.step(lr, model.net, grads);
     lap(&mut times.optimizer);

@@ -3,13 +3,14 @@
 //! triplet loss then the trinomial loss, Adam, validation recall on a
 //! held-out city, and the final model file.
 
+use crate::augment::Photometric;
 use crate::checkpoint::{self, CheckpointError};
 use crate::eval::{recall, tile_descriptors, Recall};
 use crate::loss::Trinomial;
 use crate::mining::Pool;
 use crate::pairs::{Example, PairConfig, VigorExamples};
 use crate::sampling::{batch_digest, seeded, Prefetch, StepInput};
-use crate::step::{optimize, Loss, Negatives, StepTimes};
+use crate::step::{optimize, Loss, Negatives, StepTimes, Temperature};
 use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::Device;
 use rand::SeedableRng;
@@ -67,14 +68,28 @@ pub struct TrainConfig {
     pub final_learning_rate: Option<f64>,
     /// Steps per epoch: the unit of validation, checkpoints and mining.
     pub epoch_steps: usize,
-    /// Epochs with the soft-margin triplet loss, then with the trinomial
+    /// Epochs with the soft-margin triplet loss (or `first_loss`), then with the trinomial
     /// one (the paper: 30 + 15).
     pub triplet_epochs: usize,
     pub trinomial_epochs: usize,
     pub triplet_alpha: f64,
+    /// The loss of the first `triplet_epochs`: the paper's soft-margin
+    /// triplet, or symmetric InfoNCE over the batch (Sample4Geo) with a
+    /// learnt temperature. (Left out of the serialized config when the
+    /// triplet, so that earlier checkpoints keep their fingerprint.)
+    #[serde(skip_serializing_if = "FirstLoss::is_triplet")]
+    pub first_loss: FirstLoss,
+    /// InfoNCE's label smoothing (Sample4Geo: 0.1).
+    #[serde(skip_serializing_if = "is_default_smoothing")]
+    pub label_smoothing: f64,
     pub trinomial: Trinomial,
     /// Fancy PCA strength σ for the ground views (0 = off).
     pub fancy_pca: f64,
+    /// Photometric augmentation of the ground views (off by default; left
+    /// out of the serialized config when off, so that earlier checkpoints
+    /// keep their fingerprint).
+    #[serde(skip_serializing_if = "Photometric::is_off")]
+    pub photometric: Photometric,
     /// Tiles in the hard-negative pool, drawn anew and described by the
     /// current model at the start of each epoch; each example's hard
     /// negative is the pool tile it scores highest among those that do not
@@ -107,6 +122,27 @@ pub struct VigorConfig {
     pub cross_area: bool,
     #[serde(default)]
     pub cities: Vec<String>,
+}
+
+/// The loss of a recipe's first epochs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FirstLoss {
+    #[default]
+    Triplet,
+    InfoNce,
+}
+
+impl FirstLoss {
+    fn is_triplet(&self) -> bool {
+        *self == Self::Triplet
+    }
+}
+
+const DEFAULT_SMOOTHING: f64 = 0.1;
+
+fn is_default_smoothing(s: &f64) -> bool {
+    *s == DEFAULT_SMOOTHING
 }
 
 impl Default for TrainConfig {
@@ -142,8 +178,11 @@ impl Default for TrainConfig {
             triplet_epochs: 30,
             trinomial_epochs: 15,
             triplet_alpha: 10.0,
+            first_loss: FirstLoss::Triplet,
+            label_smoothing: DEFAULT_SMOOTHING,
             trinomial: Trinomial::default(),
             fancy_pca: 0.0,
+            photometric: Photometric::default(),
             mining_pool: 0,
             mining_anywhere: false,
             out: PathBuf::from("models/model.safetensors"),
@@ -175,9 +214,14 @@ impl TrainConfig {
     /// The loss of step `step` (0-based): triplet, then trinomial.
     pub fn loss_at(&self, step: usize) -> Loss {
         if step / self.epoch_steps.max(1) < self.triplet_epochs {
-            Loss::Triplet {
-                alpha: self.triplet_alpha,
-                semi_positives: self.semi_positive_triplets,
+            match self.first_loss {
+                FirstLoss::Triplet => Loss::Triplet {
+                    alpha: self.triplet_alpha,
+                    semi_positives: self.semi_positive_triplets,
+                },
+                FirstLoss::InfoNce => Loss::InfoNce {
+                    smoothing: self.label_smoothing,
+                },
             }
         } else {
             Loss::Trinomial(self.trinomial)
@@ -391,6 +435,7 @@ pub fn train(
             range[0], range[1]
         )));
     }
+    cfg.photometric.validate().map_err(TrainError::Config)?;
     if cfg.pairs.conditions.is_empty() {
         return Err(TrainError::Config(
             "pairs.conditions is empty: name at least one of sunny, overcast, dusk".into(),
@@ -406,7 +451,7 @@ pub fn train(
     let device = Device::flex().autodiff();
     let ckpt = cfg.checkpoint_dir();
     let fingerprint = cfg.fingerprint();
-    let (first, model, mut opt) = match resume
+    let (first, model, mut opt, mut temperature) = match resume
         .then(|| checkpoint::load(&ckpt, &fingerprint, &cfg.net, &device))
         .transpose()?
         .flatten()
@@ -416,14 +461,14 @@ pub fn train(
                 step: r.step,
                 path: ckpt.clone(),
             });
-            (r.step, r.model, r.optimizer)
+            (r.step, r.model, r.optimizer, r.temperature)
         }
         None => {
             let model = match &cfg.init {
                 Some(path) => Model::load(path, Some(&cfg.net), &device)?,
                 None => Model::new(cfg.net.clone(), &device, cfg.seed)?,
             };
-            (0, model, optimizer())
+            (0, model, optimizer(), Temperature::default())
         }
     };
     let total = cfg.total_steps();
@@ -445,8 +490,15 @@ pub fn train(
                 .next()
                 .expect("the prefetch worker renders every step until dropped")?;
             debug_assert_eq!(input.step, step);
-            let (next, value, digest, _) =
-                train_step(cfg, &source, pool.as_ref(), model, &mut opt, input);
+            let (next, value, digest, _) = train_step(
+                cfg,
+                &source,
+                pool.as_ref(),
+                model,
+                &mut opt,
+                &mut temperature,
+                input,
+            );
             model = next;
             report(Event::Step {
                 step: step + 1,
@@ -464,7 +516,8 @@ pub fn train(
                     });
                     last = Some(r);
                 }
-                checkpoint::save(&ckpt, step + 1, &fingerprint, &model, &opt)?;
+                let t = (cfg.first_loss == FirstLoss::InfoNce).then_some(&temperature);
+                checkpoint::save(&ckpt, step + 1, &fingerprint, &model, &opt, t)?;
                 report(Event::Checkpoint {
                     step: step + 1,
                     path: ckpt.clone(),
@@ -501,6 +554,7 @@ pub fn train_step(
     pool: Option<&Pool>,
     model: Model,
     opt: &mut ModuleOptimizer,
+    temperature: &mut Temperature,
     input: StepInput,
 ) -> (Model, f32, u64, StepTimes) {
     let StepInput {
@@ -531,6 +585,7 @@ pub fn train_step(
         &anywhere,
         cfg.loss_at(step),
         cfg.negatives(source),
+        temperature,
         &mut seeded(cfg.seed, 2, step as u64),
         &mut times,
     );

@@ -15,7 +15,7 @@ use rand_pcg::Pcg64Mcg;
 use rewag_net::{Model, NetConfig};
 use rewag_train::eval::{recall, tile_descriptors, Recall};
 use rewag_train::pairs::PairConfig;
-use rewag_train::trainer::{train, validation_grid, TrainConfig};
+use rewag_train::trainer::{train, validation_grid, FirstLoss, TrainConfig};
 use rewag_world::{City, CityConfig, Condition, Style};
 
 fn measure(model: &Model, cfg: &TrainConfig) -> Recall {
@@ -37,7 +37,16 @@ fn measure(model: &Model, cfg: &TrainConfig) -> Recall {
 }
 
 #[test]
-fn a_few_hundred_steps_lift_held_out_recall_above_chance() {
+fn a_few_hundred_triplet_steps_lift_held_out_recall_above_chance() {
+    lift_held_out_recall(FirstLoss::Triplet);
+}
+
+#[test]
+fn a_few_hundred_info_nce_steps_lift_held_out_recall_above_chance() {
+    lift_held_out_recall(FirstLoss::InfoNce);
+}
+
+fn lift_held_out_recall(first_loss: FirstLoss) {
     let dir = tempfile::tempdir().unwrap();
     let mut net = NetConfig::small();
     net.sat_size = [64, 64];
@@ -69,6 +78,7 @@ fn a_few_hundred_steps_lift_held_out_recall_above_chance() {
         learning_rate: 1e-3,
         epoch_steps: 200,
         triplet_epochs: 4,
+        first_loss,
         trinomial_epochs: 0,
         out: dir.path().join("m.safetensors"),
         ..TrainConfig::default()
@@ -78,7 +88,7 @@ fn a_few_hundred_steps_lift_held_out_recall_above_chance() {
     train(&cfg, false, |_| {}).unwrap();
     let trained = Model::load(&cfg.out, Some(&cfg.net), &Device::flex()).unwrap();
     let after = measure(&trained, &cfg);
-    eprintln!("before {before:?}\nafter  {after:?}");
+    eprintln!("{first_loss:?}: before {before:?}\nafter  {after:?}");
     assert_eq!(after.tiles, 100);
     // The truth's gap below the best candidate is a similarity difference.
     assert!(

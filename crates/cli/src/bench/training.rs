@@ -13,7 +13,7 @@ use clap::Args;
 use rewag_net::Model;
 use rewag_train::mining::Pool;
 use rewag_train::sampling::StepInput;
-use rewag_train::step::{forward_flops, StepTimes};
+use rewag_train::step::{forward_flops, StepTimes, Temperature};
 use rewag_train::trainer::{inference_copy, optimizer, train_step, ExampleSource};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -116,6 +116,7 @@ pub fn run(a: TrainBenchArgs) -> Result<()> {
     let device = Device::flex().autodiff();
     let mut model = Model::new(cfg.net.clone(), &device, cfg.seed)?;
     let mut opt = optimizer();
+    let mut temperature = Temperature::default();
     let pool = match (&source, cfg.mining_pool > 0) {
         (ExampleSource::Cities(cities), true) => {
             let t = Instant::now();
@@ -148,8 +149,15 @@ pub fn run(a: TrainBenchArgs) -> Result<()> {
         let t = Instant::now();
         let input = StepInput::render(&cfg, &source, step)?;
         let r = input.render_seconds;
-        let (next, loss, _, times) =
-            train_step(&cfg, &source, pool.as_ref(), model, &mut opt, input);
+        let (next, loss, _, times) = train_step(
+            &cfg,
+            &source,
+            pool.as_ref(),
+            model,
+            &mut opt,
+            &mut temperature,
+            input,
+        );
         model = next;
         if !loss.is_finite() {
             bail!("step {step}: the loss is {loss}");
