@@ -12,7 +12,10 @@ use rewag_train::step::Temperature;
 use rewag_train::trainer::{inference_copy, optimizer, train_step, ExampleSource, TrainConfig};
 
 fn shipped() -> TrainConfig {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/synthetic-small.toml");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../configs/synthetic-small.toml"
+    );
     let text = std::fs::read_to_string(path).expect("the shipped recipe");
     let mut cfg: TrainConfig = toml::from_str(&text).expect("the shipped recipe parses");
     cfg.cities = 1;
@@ -46,8 +49,15 @@ fn step(c: &mut Criterion) {
             },
             |input| {
                 let m = model.take().unwrap();
-                let (m, loss, _, _) =
-                    train_step(&cfg, &source, Some(&pool), m, &mut opt, &mut temperature, input);
+                let (m, loss, _, _) = train_step(
+                    &cfg,
+                    &source,
+                    Some(&pool),
+                    m,
+                    &mut opt,
+                    &mut temperature,
+                    input,
+                );
                 model = Some(m);
                 loss
             },
