@@ -1,0 +1,68 @@
+//! One sunny training view, six of its photometric augmentations, and the
+//! same view rendered overcast and at dusk (lighting never used in the
+//! sunny-only protocol's training), side by side in one PNG: what a person
+//! looks at to judge whether the augmentation covers the test light.
+//!
+//!   cargo run --release -p rewag-train --example augmentations -- OUT.png [SEED]
+//!
+//! The strengths are those of `STRENGTH` below (a starting point for a
+//! recipe's `[photometric]`), with Fancy PCA at σ = 0.1 first.
+
+use image::{Rgb, RgbImage};
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
+use rewag_geo::Enu;
+use rewag_train::augment::{augment, Photometric};
+use rewag_train::pairs::road_position;
+use rewag_world::{Camera, City, CityConfig, Condition, Style};
+
+const STRENGTH: Photometric = Photometric {
+    brightness: 0.8,
+    contrast: 0.5,
+    gamma: 0.4,
+    temperature: 0.25,
+    desaturate: 0.7,
+    blur: 1.0,
+};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let out = args.next().ok_or("usage: augmentations OUT.png [SEED]")?;
+    let seed: u64 = args.next().map_or(Ok(3), |s| s.parse())?;
+    let city = City::new(CityConfig {
+        seed: 303,
+        style: Style::Organic,
+        size: 2000.0,
+        origin: None,
+    })?;
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    let p: Enu = road_position(&city, &mut rng);
+    let cam = Camera::street(p, 1.0, 90.0, 256, 128);
+    let sunny = city.view(&cam, Condition::Sunny);
+    let mut row: Vec<RgbImage> = vec![sunny.clone()];
+    for k in 0..6 {
+        let mut r = Pcg64Mcg::seed_from_u64(seed * 100 + k);
+        let v = rewag_train::fancy_pca::augment(&sunny, 0.1, &mut r);
+        row.push(augment(&v, &STRENGTH, &mut r));
+    }
+    row.push(city.view(&cam, Condition::Overcast));
+    row.push(city.view(&cam, Condition::Dusk));
+    // Three rows of three with white gutters: sunny and two augmented,
+    // three augmented, the last augmented beside overcast and dusk.
+    let (w, h, g) = (256u32, 128u32, 4u32);
+    let mut sheet = RgbImage::from_pixel(3 * w + 4 * g, 3 * h + 4 * g, Rgb([255, 255, 255]));
+    for (slot, view) in row.iter().enumerate() {
+        let (cx, cy) = (slot as u32 % 3, slot as u32 / 3);
+        image::imageops::replace(
+            &mut sheet,
+            view,
+            i64::from(g + cx * (w + g)),
+            i64::from(g + cy * (h + g)),
+        );
+    }
+    rewag_world::export::save_png(std::path::Path::new(&out), &sheet)?;
+    println!(
+        "{out}: top left sunny; then six augmentations (Fancy PCA 0.1 and {STRENGTH:?}); bottom middle overcast, bottom right dusk"
+    );
+    Ok(())
+}
