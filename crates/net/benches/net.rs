@@ -3,6 +3,11 @@
 //! channels, 8 heads, 4096-d descriptors); the ratio of the two medians is
 //! the speed-up. (b) Backbone forward passes: a 1×3×320×160 ground crop and
 //! a 1×3×320×320 tile through VGG-16 and through the small backbone.
+//! (c) Training's layers on the small backbone's first feature map of a
+//! training batch (32 tiles × 16 channels × 64 × 64): forward and backward
+//! of the 2 × 2 max-pool, of the 3 × 3 convolution that makes it (from the
+//! 32 × 3 × 64 × 64 input, with its ReLU), and of a ReLU alone (the
+//! reference: one element-wise pass each way).
 
 use burn::tensor::{Device, Tensor, TensorData};
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -127,5 +132,40 @@ fn backbones(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, shortcut_vs_direct, backbones);
+fn training_layers(c: &mut Criterion) {
+    use burn::tensor::activation::relu;
+    use burn::tensor::module::max_pool2d;
+    use burn::tensor::ops::MaxPoolOptions;
+    let device = Device::flex().autodiff();
+    let mut rng = Pcg64Mcg::seed_from_u64(5);
+    let x = noise([32, 16, 64, 64], &mut rng, &device);
+    let conv = ConvStack::new(&[rewag_net::config::Layer::Conv(16)], &device, &mut rng);
+    let input = noise([32, 3, 64, 64], &mut rng, &device);
+    let mut g = c.benchmark_group("training-layer-32x16x64x64");
+    g.sample_size(10);
+    let mut run = |name: &str, f: &dyn Fn(Tensor<4>) -> Tensor<4>, x: &Tensor<4>| {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let x = x.clone().detach().require_grad();
+                let y = f(x.clone());
+                let grads = y.sum().backward();
+                black_box(x.grad(&grads).map(|g| g.into_data()))
+            })
+        });
+    };
+    run("relu/forward+backward", &|x| relu(x), &x);
+    run(
+        "max-pool-2x2/forward+backward",
+        &|x| max_pool2d(x, MaxPoolOptions::new([2, 2])),
+        &x,
+    );
+    run(
+        "conv-3x3-3-to-16+relu/forward+backward",
+        &|x| conv.forward(x),
+        &input,
+    );
+    g.finish();
+}
+
+criterion_group!(benches, shortcut_vs_direct, backbones, training_layers);
 criterion_main!(benches);
