@@ -300,7 +300,7 @@ impl Plan {
             .map(|(j, &t)| match t {
                 _ if semis => t as i64,
                 t if t < b => t as i64,
-                t if t < 2 * b => ((j / self.n) as i64).min(b as i64 - 1),
+                t if t < 2 * b => (j / self.n) as i64,
                 t => (t - b) as i64,
             })
             .collect()

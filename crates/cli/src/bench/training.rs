@@ -131,7 +131,9 @@ pub fn run(a: TrainBenchArgs) -> Result<()> {
         }
         _ => None,
     };
-    let semis = (0..cfg.total_steps()).any(|s| cfg.loss_at(s).uses_semis());
+    // The timed steps are the recipe's first ones: their loss decides
+    // whether the semi-positive tiles are part of the work.
+    let semis = cfg.loss_at(1).uses_semis();
     let flops = 3.0 * forward_flops(&cfg.net, cfg.batch, cfg.anywhere_negatives, semis);
     println!(
         "{}: batch {}, {} anywhere tiles, tiles {}×{} px → {:?}, views {:?}",
