@@ -100,11 +100,16 @@ pub struct EvalArgs {
     retrieval_offsets: u16,
     /// Horizontal FOV of the `retrieval` views, degrees (the paper's
     /// training views are 90°, its Boston camera 72°).
-    #[arg(long, default_value_t = 90.0)]
+    #[arg(long, visible_alias = "fov", default_value_t = 90.0)]
     retrieval_fov: f64,
     /// Lighting of the `retrieval` views, comma-separated: sunny, overcast,
     /// dusk (one table row per model and condition).
-    #[arg(long, value_delimiter = ',', default_value = "sunny,overcast")]
+    #[arg(
+        long,
+        visible_alias = "condition",
+        value_delimiter = ',',
+        default_value = "sunny,overcast"
+    )]
     retrieval_condition: Vec<Condition>,
     /// Distance between tile centres, metres, of the localization database
     /// and of the grids σ is calibrated and retrieval measured on (default:

@@ -15,7 +15,7 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use rewag_net::backbone::ConvStack;
 use rewag_net::shortcut::{similarities, FrameScorer, Headings, ParticlePoses, TileCache};
-use rewag_net::{Backbone, Model, NetConfig};
+use rewag_net::{Backbone, ConvInit, Model, NetConfig};
 use std::hint::black_box;
 
 fn noise<const D: usize>(shape: [usize; D], rng: &mut Pcg64Mcg, device: &Device) -> Tensor<D> {
@@ -121,7 +121,7 @@ fn backbones(c: &mut Criterion) {
     let mut g = c.benchmark_group("backbone");
     g.sample_size(10);
     for (name, backbone) in [("vgg16", Backbone::Vgg16), ("small", Backbone::small())] {
-        let stack = ConvStack::new(&backbone.layers(), &device, &mut rng);
+        let stack = ConvStack::new(&backbone.layers(), ConvInit::Torch, &device, &mut rng);
         for (what, h, w) in [("ground-320x160", 320, 160), ("tile-320x320", 320, 320)] {
             let x = noise([1, 3, h, w], &mut rng, &device);
             g.bench_function(format!("{name}/{what}"), |b| {
@@ -139,7 +139,12 @@ fn training_layers(c: &mut Criterion) {
     let device = Device::flex().autodiff();
     let mut rng = Pcg64Mcg::seed_from_u64(5);
     let x = noise([32, 16, 64, 64], &mut rng, &device);
-    let conv = ConvStack::new(&[rewag_net::config::Layer::Conv(16)], &device, &mut rng);
+    let conv = ConvStack::new(
+        &[rewag_net::config::Layer::Conv(16)],
+        ConvInit::Torch,
+        &device,
+        &mut rng,
+    );
     let input = noise([32, 3, 64, 64], &mut rng, &device);
     let mut g = c.benchmark_group("training-layer-32x16x64x64");
     g.sample_size(10);

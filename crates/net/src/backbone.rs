@@ -6,7 +6,7 @@
 //! convolution, ReLU and pool layers alike), so torchvision checkpoints load
 //! as published.
 
-use crate::config::Layer;
+use crate::config::{ConvInit, Layer};
 use crate::weights::{init, NamedTensors, WeightError};
 use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
@@ -27,9 +27,13 @@ pub struct ConvStack {
 }
 
 impl ConvStack {
-    /// PyTorch's default initialization: weights and biases uniform in
-    /// ±1/√fan_in.
-    pub fn new(layers: &[Layer], device: &Device, rng: &mut impl rand::Rng) -> Self {
+    /// A fresh stack, its weights drawn as `conv_init` says.
+    pub fn new(
+        layers: &[Layer],
+        conv_init: ConvInit,
+        device: &Device,
+        rng: &mut impl rand::Rng,
+    ) -> Self {
         let (mut convs, mut pool_after, mut index) = (Vec::new(), Vec::new(), Vec::new());
         let (mut ch, mut n) = (3usize, 0usize);
         for l in layers {
@@ -38,10 +42,22 @@ impl ConvStack {
                     let mut conv = Conv2dConfig::new([ch, out], [3, 3])
                         .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
                         .init(device);
-                    let bound = 1.0 / ((ch * 9) as f32).sqrt();
-                    conv.weight =
-                        Param::from_tensor(init::uniform([out, ch, 3, 3], bound, rng, device));
-                    conv.bias = Some(Param::from_tensor(init::uniform([out], bound, rng, device)));
+                    let fan_in = (ch * 9) as f32;
+                    let (weight, bias) = match conv_init {
+                        ConvInit::Torch => {
+                            let bound = 1.0 / fan_in.sqrt();
+                            (
+                                init::uniform([out, ch, 3, 3], bound, rng, device),
+                                init::uniform([out], bound, rng, device),
+                            )
+                        }
+                        ConvInit::He => (
+                            init::normal([out, ch, 3, 3], (2.0 / fan_in).sqrt(), rng, device),
+                            Tensor::zeros([out], device),
+                        ),
+                    };
+                    conv.weight = Param::from_tensor(weight);
+                    conv.bias = Some(Param::from_tensor(bias));
                     convs.push(conv);
                     pool_after.push(false);
                     index.push(n);

@@ -160,6 +160,26 @@ pub enum Normalization {
     ImageNet,
     /// VIGOR/SAFA (Caffe VGG): BGR order, 0–255, minus (103.939, 116.779, 123.68).
     VigorBgr,
+    /// Each channel of each image minus its own mean, over its own standard
+    /// deviation: a global change of exposure, contrast or colour cast (dusk's
+    /// red, overcast's grey) leaves the input unchanged, so a model trained
+    /// in sunlight need not learn that invariance from augmentation alone.
+    PerImage,
+}
+
+/// How a fresh model's convolution weights are drawn (biases start at 0
+/// with `He`). Not part of the architecture: a model file does not record it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ConvInit {
+    /// PyTorch's default: weights and biases uniform in ±1/√fan_in, which
+    /// shrinks the signal about √6-fold per ReLU layer.
+    #[default]
+    Torch,
+    /// He et al. (2015): weights normal with σ = √(2/fan_in), which keeps
+    /// the signal's scale through ReLU layers, so a deep stack trained from
+    /// scratch starts learning at once.
+    He,
 }
 
 /// The whole architecture.

@@ -45,5 +45,5 @@ pub mod safa;
 pub mod shortcut;
 pub mod weights;
 
-pub use config::{Backbone, Layer, NetConfig, Normalization, PoseEncoding};
+pub use config::{Backbone, ConvInit, Layer, NetConfig, Normalization, PoseEncoding};
 pub use model::{GroundFrame, Model, ModelError, Siamese};

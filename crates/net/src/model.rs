@@ -1,5 +1,5 @@
 use crate::backbone::ConvStack;
-use crate::config::NetConfig;
+use crate::config::{ConvInit, NetConfig};
 use crate::safa::Safa;
 use crate::shortcut::PoseBasis;
 use crate::weights::{NamedTensors, WeightError};
@@ -77,15 +77,26 @@ fn flat<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 }
 
 impl Model {
-    /// A freshly initialized model (seeded).
+    /// A freshly initialized model (seeded), PyTorch's default draws.
     pub fn new(config: NetConfig, device: &Device, seed: u64) -> Result<Self, ModelError> {
+        Self::initialized(config, ConvInit::Torch, device, seed)
+    }
+
+    /// A freshly initialized model (seeded), its convolutions drawn as
+    /// `conv_init` says.
+    pub fn initialized(
+        config: NetConfig,
+        conv_init: ConvInit,
+        device: &Device,
+        seed: u64,
+    ) -> Result<Self, ModelError> {
         config.validate().map_err(ModelError::Config)?;
         let mut rng = <rand_pcg::Pcg64Mcg as rand::SeedableRng>::seed_from_u64(seed);
         let (ps, pg) = config.positions();
         let layers = config.backbone.layers();
         let net = Siamese {
-            sat_backbone: ConvStack::new(&layers, device, &mut rng),
-            ground_backbone: ConvStack::new(&layers, device, &mut rng),
+            sat_backbone: ConvStack::new(&layers, conv_init, device, &mut rng),
+            ground_backbone: ConvStack::new(&layers, conv_init, device, &mut rng),
             sat_head: Safa::new(config.heads, ps, 0, device, &mut rng),
             ground_head: Safa::new(config.heads, pg, config.pose.dim(), device, &mut rng),
         };

@@ -6,7 +6,7 @@
 use burn::tensor::{Device, Tensor, TensorData};
 use rewag_net::backbone::ConvStack;
 use rewag_net::weights::NamedTensors;
-use rewag_net::Backbone;
+use rewag_net::{Backbone, ConvInit};
 use std::path::PathBuf;
 
 fn fixture(name: &str) -> PathBuf {
@@ -39,7 +39,12 @@ fn vgg16_matches_torchvision() {
     assert_eq!(weights.tensors.len(), 26);
     let io = NamedTensors::read(&fixture("vgg16_io.safetensors")).unwrap();
     let mut rng = <rand_pcg::Pcg64Mcg as rand::SeedableRng>::seed_from_u64(0);
-    let mut vgg = ConvStack::new(&Backbone::Vgg16.layers(), &device, &mut rng);
+    let mut vgg = ConvStack::new(
+        &Backbone::Vgg16.layers(),
+        ConvInit::Torch,
+        &device,
+        &mut rng,
+    );
     vgg.load("", &weights, &device).unwrap();
     for (x, y) in [("x_sat", "y_sat"), ("x_ground", "y_ground")] {
         let (input, _) = tensor4(&io, x, &device);

@@ -16,7 +16,7 @@ use burn::tensor::Device;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_geo::{Enu, SearchArea, TileGrid};
-use rewag_net::{Model, NetConfig};
+use rewag_net::{ConvInit, Model, NetConfig};
 use rewag_world::{City, CityConfig, Condition, Style};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -62,6 +62,11 @@ pub struct TrainConfig {
     /// cities only. 0: every negative is centred near a road.
     pub anywhere_negatives: usize,
     pub learning_rate: f64,
+    /// How the fresh model's convolutions are drawn (not with `init`).
+    /// (Left out of the serialized config at PyTorch's default, so that
+    /// earlier checkpoints keep their fingerprint.)
+    #[serde(skip_serializing_if = "is_torch_init")]
+    pub conv_init: ConvInit,
     /// With a value, the learning rate falls from `learning_rate` at the
     /// first step to this at the last along a half cosine; without, it is
     /// constant.
@@ -141,6 +146,10 @@ impl FirstLoss {
 
 const DEFAULT_SMOOTHING: f64 = 0.1;
 
+fn is_torch_init(i: &ConvInit) -> bool {
+    *i == ConvInit::Torch
+}
+
 fn is_default_smoothing(s: &f64) -> bool {
     *s == DEFAULT_SMOOTHING
 }
@@ -173,6 +182,7 @@ impl Default for TrainConfig {
             semi_positive_triplets: false,
             anywhere_negatives: 0,
             learning_rate: 1e-3,
+            conv_init: ConvInit::Torch,
             final_learning_rate: None,
             epoch_steps: 200,
             triplet_epochs: 30,
@@ -466,7 +476,7 @@ pub fn train(
         None => {
             let model = match &cfg.init {
                 Some(path) => Model::load(path, Some(&cfg.net), &device)?,
-                None => Model::new(cfg.net.clone(), &device, cfg.seed)?,
+                None => Model::initialized(cfg.net.clone(), cfg.conv_init, &device, cfg.seed)?,
             };
             (0, model, optimizer(), Temperature::default())
         }

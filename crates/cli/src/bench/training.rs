@@ -114,7 +114,7 @@ pub fn run(a: TrainBenchArgs) -> Result<()> {
     println!("cpu: {}, {} threads", cpu(), rayon_threads());
     let source = ExampleSource::open(&cfg)?;
     let device = Device::flex().autodiff();
-    let mut model = Model::new(cfg.net.clone(), &device, cfg.seed)?;
+    let mut model = Model::initialized(cfg.net.clone(), cfg.conv_init, &device, cfg.seed)?;
     let mut opt = optimizer();
     let mut temperature = Temperature::default();
     let pool = match (&source, cfg.mining_pool > 0) {
