@@ -118,6 +118,63 @@ fn a_tile_that_contains_the_pose_is_no_negative() {
     assert_eq!(valid(None), vec![1.0; 9]);
 }
 
+/// Whether the positive tile of `other` (its centre: the pose less the
+/// offset, in tile sides) holds the pose of `e`.
+fn positive_holds(other: &Example, e: &Example, t: f64) -> bool {
+    let cx = other.position.x - other.positive_offset[0] * t;
+    let cy = other.position.y - other.positive_offset[1] * t;
+    (e.position.x - cx).abs() < t / 2.0 && (e.position.y - cy).abs() < t / 2.0
+}
+
+#[test]
+fn neighbourhood_batches_never_make_a_positive_another_examples_negative() {
+    // Batches from 90 m squares: many examples lie in each other's tiles.
+    let source = ExampleSource::Cities(vec![city()]);
+    let cfg = TrainConfig {
+        batch: 10,
+        pairs: small_pairs(),
+        batch_area: 90.0,
+        ..TrainConfig::default()
+    };
+    let t = cfg.pairs.tile_side;
+    let model = Model::new(NetConfig::tiny(), &Device::flex(), 1).unwrap();
+    let negatives = Negatives {
+        tile_side: Some(t),
+        ..Negatives::default()
+    };
+    let (mut shared, mut pairs) = (0, 0);
+    for step in 0..3 {
+        let batch: Vec<Example> = batch_at(&cfg, &source, step)
+            .unwrap()
+            .into_iter()
+            .map(|(_, e)| e)
+            .collect();
+        let mut rng = Pcg64Mcg::seed_from_u64(step as u64);
+        let valid = values(scores(&model, &batch, &[], negatives, &mut rng).valid);
+        let b = batch.len();
+        // Rows: the hard negative, then the other examples in order.
+        for (i, e) in batch.iter().enumerate() {
+            let row = &valid[i * b..(i + 1) * b];
+            assert_eq!(row[0], 1.0, "step {step}, example {i}: hard negative");
+            for (k, j) in (0..b).filter(|&j| j != i).enumerate() {
+                let holds = positive_holds(&batch[j], e, t);
+                assert_eq!(
+                    row[1 + k],
+                    if holds { 0.0 } else { 1.0 },
+                    "step {step}: example {j}'s positive tile and example {i}'s pose"
+                );
+                shared += usize::from(holds);
+                pairs += 1;
+            }
+        }
+    }
+    // The case the mask is for must occur, and not everywhere.
+    assert!(
+        shared > 0 && shared < pairs,
+        "{shared} of {pairs} pairs share a tile"
+    );
+}
+
 #[test]
 fn wrong_offset_negatives_only_where_the_pose_has_the_offset() {
     use rewag_net::PoseEncoding;
