@@ -31,6 +31,58 @@ pub struct PairConfig {
     pub fov_range_deg: Option<[f64; 2]>,
     /// Conditions the ground views are drawn in, uniformly.
     pub conditions: Vec<Condition>,
+    /// With a value, each view's sun is placed anew: azimuth and elevation
+    /// drawn uniformly from these ranges (degrees), the rest of the light
+    /// the condition's. Real sunny imagery is taken at every hour, so which
+    /// walls are lit is no clue to the place or the heading; the synthetic
+    /// city's one sun would make it one. The tiles keep the condition's sun,
+    /// as a satellite image has one. (Left out of the serialized config
+    /// when absent.)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sun: Option<SunRange>,
+}
+
+/// Where in the sky a view's sun may be (`PairConfig::sun`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SunRange {
+    /// Clockwise from north, degrees [min, max].
+    pub azimuth_deg: [f64; 2],
+    /// Above the horizon, degrees [min, max], within (0, 90].
+    pub elevation_deg: [f64; 2],
+}
+
+impl SunRange {
+    /// Refuses ranges that cannot mean anything.
+    pub fn validate(&self) -> Result<(), String> {
+        let [a0, a1] = self.azimuth_deg;
+        let [e0, e1] = self.elevation_deg;
+        if !(a0.is_finite() && a1.is_finite() && a0 <= a1) {
+            return Err(format!(
+                "pairs.sun.azimuth_deg must be [min, max] with min ≤ max, got [{a0}, {a1}]"
+            ));
+        }
+        if !(e0 > 0.0 && e0 <= e1 && e1 <= 90.0) {
+            return Err(format!(
+                "pairs.sun.elevation_deg must be [min, max] within (0, 90] with min ≤ max, got [{e0}, {e1}]"
+            ));
+        }
+        Ok(())
+    }
+
+    fn draw(&self, rng: &mut impl Rng) -> (f64, f64) {
+        let uniform = |[lo, hi]: [f64; 2], rng: &mut dyn rand::RngCore| {
+            if lo < hi {
+                rng.random_range(lo..hi)
+            } else {
+                lo
+            }
+        };
+        (
+            uniform(self.azimuth_deg, rng),
+            uniform(self.elevation_deg, rng),
+        )
+    }
 }
 
 impl Default for PairConfig {
@@ -42,6 +94,7 @@ impl Default for PairConfig {
             fov_deg: 90.0,
             fov_range_deg: None,
             conditions: vec![Condition::Sunny],
+            sun: None,
         }
     }
 }
@@ -164,7 +217,13 @@ pub fn example_at(city: &City, cfg: &PairConfig, position: Enu, rng: &mut impl R
         cfg.ground_size[0],
         cfg.ground_size[1],
     );
-    let ground = city.view(&cam, condition);
+    let ground = match cfg.sun {
+        Some(sun) => {
+            let (azimuth, elevation) = sun.draw(rng);
+            city.view_lit(&cam, &condition.lighting().with_sun(azimuth, elevation))
+        }
+        None => city.view(&cam, condition),
+    };
     let tile_at = |offset: [f64; 2]| {
         tile(
             city,

@@ -446,6 +446,9 @@ pub fn train(
         )));
     }
     cfg.photometric.validate().map_err(TrainError::Config)?;
+    if let Some(sun) = &cfg.pairs.sun {
+        sun.validate().map_err(TrainError::Config)?;
+    }
     if cfg.pairs.conditions.is_empty() {
         return Err(TrainError::Config(
             "pairs.conditions is empty: name at least one of sunny, overcast, dusk".into(),
@@ -670,6 +673,13 @@ mod tests {
         let err = super::train(&cfg, false, |_| {}).unwrap_err().to_string();
         assert!(err.contains("[min, max]"), "{err}");
         cfg.pairs.fov_range_deg = None;
+        cfg.pairs.sun = Some(crate::pairs::SunRange {
+            azimuth_deg: [0.0, 360.0],
+            elevation_deg: [0.0, 60.0],
+        });
+        let err = super::train(&cfg, false, |_| {}).unwrap_err().to_string();
+        assert!(err.contains("pairs.sun.elevation_deg"), "{err}");
+        cfg.pairs.sun = None;
         cfg.pairs.conditions.clear();
         let err = super::train(&cfg, false, |_| {}).unwrap_err().to_string();
         assert!(err.contains("pairs.conditions"), "{err}");

@@ -111,6 +111,15 @@ impl Condition {
 }
 
 impl Lighting {
+    /// The same light with the sun at another place in the sky: azimuth
+    /// clockwise from north and elevation above the horizon, degrees (a
+    /// sunny day at another hour; the sky's colours stay).
+    pub fn with_sun(mut self, azimuth_deg: f64, elevation_deg: f64) -> Self {
+        let (az, el) = (azimuth_deg.to_radians(), elevation_deg.to_radians());
+        self.sun = [az.sin() * el.cos(), az.cos() * el.cos(), el.sin()];
+        self
+    }
+
     /// Light arriving on a surface with unit normal `n`, in or out of shadow.
     #[inline]
     pub fn irradiance(&self, n: [f64; 3], lit: f32) -> [f32; 3] {

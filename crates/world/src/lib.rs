@@ -172,7 +172,13 @@ impl City {
 
     /// A pinhole street view.
     pub fn view(&self, camera: &Camera, condition: Condition) -> RgbImage {
-        GroundRenderer::default().view(&self.plan, camera, &condition.lighting())
+        self.view_lit(camera, &condition.lighting())
+    }
+
+    /// A pinhole street view under any light (e.g. a condition's with the
+    /// sun moved: [`Lighting::with_sun`]).
+    pub fn view_lit(&self, camera: &Camera, light: &Lighting) -> RgbImage {
+        GroundRenderer::default().view(&self.plan, camera, light)
     }
 
     /// An equirectangular panorama 2 m above `position`.

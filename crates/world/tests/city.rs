@@ -237,3 +237,31 @@ fn an_organic_city_has_a_river_with_bridges() {
         Surface::Water
     );
 }
+
+#[test]
+fn the_sun_moved_relights_the_view_and_in_its_place_changes_nothing() {
+    let c = city(7, Style::Grid);
+    let f = c
+        .drive(DriveConfig {
+            frames: 3,
+            ..DriveConfig::default()
+        })
+        .unwrap()
+        .frames[2];
+    let cam = Camera::street(f.truth.position, f.truth.heading, 90.0, 128, 64);
+    let sunny = c.view(&cam, Condition::Sunny);
+    let light = Condition::Sunny.lighting();
+    // The sunny sun is at azimuth 150°, elevation 55°.
+    let same = light.with_sun(150.0, 55.0);
+    for (a, b) in same.sun.iter().zip(light.sun) {
+        assert!((a - b).abs() < 1e-12, "{:?} vs {:?}", same.sun, light.sun);
+    }
+    assert_eq!(c.view_lit(&cam, &same).as_raw(), sunny.as_raw());
+    // From the opposite side of the sky other walls are lit.
+    let moved = c.view_lit(&cam, &light.with_sun(330.0, 40.0));
+    let d = mean_abs_diff(&moved, &sunny);
+    assert!(
+        d > 10.0,
+        "moving the sun changed the view by only {d:.2} levels"
+    );
+}
