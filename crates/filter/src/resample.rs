@@ -33,15 +33,24 @@ pub fn cumulative(weights: &[f64], out: &mut Vec<f64>) {
     }
 }
 
+/// The last index a lookup may return: the first whose cumulative weight
+/// is 1 (of [`cumulative`]'s output: the last positive weight, or one that
+/// round-off brought to 1, whose weight is positive as well). A uniform
+/// that rounds up to 1 — (u + N − 1)/N with u = 1 − 2⁻⁵³ does — must stop
+/// there, not walk on into the zero-weight tail.
+fn last_positive(cdf: &[f64]) -> usize {
+    cdf.partition_point(|&c| c < 1.0).min(cdf.len() - 1)
+}
+
 /// The inverse-CDF rule for one uniform: the first index whose cumulative
 /// weight is greater than `u` (binary search).
 pub fn inverse_cdf(cdf: &[f64], u: f64) -> u32 {
-    cdf.partition_point(|&c| c <= u).min(cdf.len() - 1) as u32
+    cdf.partition_point(|&c| c <= u).min(last_positive(cdf)) as u32
 }
 
 /// The same rule for sorted uniforms, as one merge walk (O(N)).
 pub fn inverse_cdf_sorted(cdf: &[f64], sorted: &[f64], out: &mut Vec<u32>) {
-    let last = cdf.len() - 1;
+    let last = last_positive(cdf);
     let mut j = 0;
     out.extend(sorted.iter().map(|&u| {
         while j < last && cdf[j] <= u {
@@ -266,6 +275,25 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_uniform_that_rounds_up_to_one_stops_at_the_last_positive_weight() {
+        // Issue #22's inputs: (u + N − 1)/N with u = 1 − 2⁻⁵³ (which `rand`
+        // can draw) rounds to exactly 1.0.
+        let u = 1.0 - f64::EPSILON / 2.0;
+        let mut out = Vec::new();
+        Systematic.resample_with(&[0.0, 0.5, 0.0, 0.5, 0.0], &[u], &mut out);
+        assert_eq!(out, vec![1, 1, 3, 3, 3]);
+        Systematic.resample_with(&[1.0, 0.0, 0.0], &[u], &mut out);
+        assert_eq!(out, vec![0, 0, 0]);
+        Stratified.resample_with(&[1.0, 0.0, 0.0], &[u; 3], &mut out);
+        assert_eq!(out, vec![0, 0, 0]);
+        Stratified.resample_with(&[0.0, 0.5, 0.0, 0.5, 0.0], &[u; 5], &mut out);
+        assert_eq!(out, vec![1, 1, 3, 3, 3]);
+        let mut cdf = Vec::new();
+        cumulative(&[0.0, 0.5, 0.0, 0.5, 0.0], &mut cdf);
+        assert_eq!(inverse_cdf(&cdf, 1.0), 3);
     }
 
     #[test]

@@ -77,18 +77,31 @@ pub fn log_sum_exp(values: &[f64]) -> f64 {
 
 /// Normalizes log weights in place so that Σ exp = 1; returns the
 /// log-normalizer, or `None` (leaving the input as it was) when every weight
-/// is zero.
+/// is zero or one is NaN or +∞.
+///
+/// The largest weight is taken out first and the normalizer of what is
+/// left after it: at large magnitudes (−1e16, where one ulp is 2) the
+/// log-normalizer itself is not representable, but the differences are.
 pub fn normalize(log_weights: &mut [f64]) -> Option<f64> {
-    let lse = log_sum_exp(log_weights);
-    if !lse.is_finite() {
+    let m = max(log_weights);
+    if !m.is_finite() {
         return None;
     }
-    if log_weights.len() >= PARALLEL_MIN {
-        log_weights.par_iter_mut().for_each(|w| *w -= lse);
-    } else {
-        log_weights.iter_mut().for_each(|w| *w -= lse);
+    // ln Σ exp(w − m), in [0, ln N] (NaN when a weight is NaN).
+    let rest = block_sum(log_weights.len(), |r| {
+        log_weights[r].iter().map(|&w| (w - m).exp()).sum()
+    })
+    .ln();
+    if !rest.is_finite() {
+        return None;
     }
-    Some(lse)
+    let shift = |w: &mut f64| *w = (*w - m) - rest;
+    if log_weights.len() >= PARALLEL_MIN {
+        log_weights.par_iter_mut().for_each(shift);
+    } else {
+        log_weights.iter_mut().for_each(shift);
+    }
+    Some(m + rest)
 }
 
 /// Effective sample size 1/Σwᵢ² of normalized log weights.
@@ -157,6 +170,38 @@ mod tests {
         let mut dead = vec![f64::NEG_INFINITY; 4];
         assert_eq!(normalize(&mut dead), None);
         assert!(dead.iter().all(|w| *w == f64::NEG_INFINITY));
+    }
+
+    #[test]
+    fn normalize_holds_at_any_magnitude() {
+        // Issue #22's inputs: the log-normalizer −1e16 + ln 4 is not
+        // representable, and −1e308 · 5 summed naively overflows nothing but
+        // leaves weights that do not sum to 1.
+        for (v, n) in [(-1e16, 4usize), (-1e308, 5), (1e300, 3), (-745.0, 7)] {
+            let mut lw = vec![v; n];
+            normalize(&mut lw).unwrap();
+            let total: f64 = lw.iter().map(|w| w.exp()).sum();
+            assert!(
+                (total - 1.0).abs() < 1e-12,
+                "{v} × {n}: weights sum to {total}"
+            );
+            assert!(
+                (ess(&lw) - n as f64).abs() < 1e-9,
+                "{v} × {n}: ESS {}",
+                ess(&lw)
+            );
+        }
+        let mut mixed = vec![-1e16, -1e16 - 4.0, f64::NEG_INFINITY];
+        normalize(&mut mixed).unwrap();
+        let w: Vec<f64> = mixed.iter().map(|w| w.exp()).collect();
+        let e4 = (-4.0f64).exp();
+        assert!(
+            (w[0] - 1.0 / (1.0 + e4)).abs() < 1e-12 && w[2] == 0.0,
+            "{w:?}"
+        );
+        let mut nan = vec![0.0, f64::NAN];
+        assert_eq!(normalize(&mut nan), None);
+        assert_eq!(normalize(&mut [f64::INFINITY, 0.0]), None);
     }
 
     #[test]
