@@ -85,7 +85,21 @@ impl XyzTile {
     pub fn containing(p: LatLon, zoom: u32) -> Result<Self, GeoError> {
         let px = to_world_pixel(p, zoom)?;
         let count = 1u64 << zoom;
-        let clamp = |v: f64| ((v / f64::from(TILE_SIZE)).floor().max(0.0) as u64).min(count - 1);
+        // A tile owns its west and north edges. A point on one, carried
+        // through latitude and back, lands a few ulps of the world pixel to
+        // either side (3e-8 px above the top edge at zoom 19–20): within
+        // 1e-12 of the world's width of an edge (2.6e-4 px, 4e-5 m at zoom
+        // 20) it is on the edge.
+        let clamp = |v: f64| {
+            let t = v / f64::from(TILE_SIZE);
+            let edge = t.round();
+            let t = if (t - edge).abs() < 1e-12 * count as f64 {
+                edge
+            } else {
+                t
+            };
+            (t.floor().max(0.0) as u64).min(count - 1)
+        };
         Ok(Self {
             z: zoom,
             x: clamp(px.x) as u32,
@@ -120,6 +134,29 @@ impl XyzTile {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_tiles_own_corner_maps_to_the_tile() {
+        // Issue #22: at zoom 19/20 the north-west corner came back about
+        // 3e-8 px above the top edge for a fifth of the tiles.
+        let mut checked = 0;
+        for zoom in [12, 16, 17, 19, 20] {
+            let centre = XyzTile::containing(LatLon::new(41.88, -87.63).unwrap(), zoom).unwrap();
+            for dx in 0..30u32 {
+                for dy in 0..30u32 {
+                    let tile = XyzTile {
+                        z: zoom,
+                        x: (centre.x + dx).min((1 << zoom) - 1),
+                        y: (centre.y + dy).min((1 << zoom) - 1),
+                    };
+                    let (nw, _) = tile.corners().unwrap();
+                    assert_eq!(XyzTile::containing(nw, zoom).unwrap(), tile);
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, 5 * 900);
+    }
 
     #[test]
     fn world_pixel_round_trips() {
