@@ -14,7 +14,7 @@ pub struct CalibrateArgs {
     #[arg(long)]
     model: PathBuf,
     /// Camera field of view of the frames it will localize, degrees.
-    #[arg(long, default_value_t = 90.0)]
+    #[arg(long, default_value_t = 90.0, value_parser = crate::args::fov_deg)]
     fov: f64,
     /// Lighting of those frames: sunny, overcast or dusk.
     #[arg(long, default_value = "sunny")]
@@ -42,11 +42,6 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         a.sigma_scale.is_finite() && a.sigma_scale > 0.0,
         "--sigma-scale must be a positive number, got {}",
         a.sigma_scale
-    );
-    ensure!(
-        (1.0..=180.0).contains(&a.fov),
-        "--fov must be in 1…180 degrees, got {}",
-        a.fov
     );
     ensure!(a.views > 0, "--views must be at least 1");
     let mut model = load_model(&a.model)?;

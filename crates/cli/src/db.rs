@@ -21,10 +21,10 @@ pub struct BuildDbArgs {
     #[command(flatten)]
     source: SourceArgs,
     /// Tile resolution, pixels (default: the model's satellite input).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=8192))]
     tile_px: Option<u32>,
-    /// Tiles per batch (and per resumable piece).
-    #[arg(long, default_value_t = 64)]
+    /// Tiles per batch (and per resumable piece), at least 1.
+    #[arg(long, default_value_t = 64, value_parser = crate::args::count)]
     batch: usize,
 }
 

@@ -36,23 +36,23 @@ pub struct DemoArgs {
     #[arg(long, default_value_t = 7)]
     seed: u64,
     /// Side of the demo city, kilometres.
-    #[arg(long, default_value_t = 3.0)]
+    #[arg(long, default_value_t = 3.0, value_parser = crate::args::positive)]
     size_km: f64,
-    /// Frames of the drive (30 m apart).
-    #[arg(long, default_value_t = 150)]
+    /// Frames of the drive (30 m apart), at least 1.
+    #[arg(long, default_value_t = 150, value_parser = crate::args::count)]
     frames: usize,
     /// Prior centre offset from the true start, metres east and north.
     #[arg(long, default_value = "900,-900", allow_hyphen_values = true)]
     prior_offset: String,
     /// Prior standard deviation, metres.
-    #[arg(long, default_value_t = 900.0)]
+    #[arg(long, default_value_t = 900.0, allow_hyphen_values = true, value_parser = crate::args::positive)]
     sigma: f64,
     /// Number of particles.
-    #[arg(long, default_value_t = 30_000)]
+    #[arg(long, default_value_t = 30_000, value_parser = crate::args::count)]
     particles: usize,
     /// σ of the Gaussian similarity model; by default the model's own
     /// (`rewag calibrate --write`), or else the paper's 0.1.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::args::positive)]
     similarity_sigma: Option<f64>,
 }
 

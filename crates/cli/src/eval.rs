@@ -100,7 +100,7 @@ pub struct EvalArgs {
     retrieval_offsets: u16,
     /// Horizontal FOV of the `retrieval` views, degrees (the paper's
     /// training views are 90°, its Boston camera 72°).
-    #[arg(long, visible_alias = "fov", default_value_t = 90.0)]
+    #[arg(long, visible_alias = "fov", default_value_t = 90.0, value_parser = crate::args::fov_deg)]
     retrieval_fov: f64,
     /// Lighting of the `retrieval` views, comma-separated: sunny, overcast,
     /// dusk (one table row per model and condition).
@@ -538,11 +538,6 @@ pub fn run(a: EvalArgs) -> Result<()> {
 /// the best of an N × N grid of in-tile offsets (`--retrieval-offsets`,
 /// 3 by default; see `rewag_train::eval`).
 fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
-    anyhow::ensure!(
-        (1.0..180.0).contains(&a.retrieval_fov),
-        "--retrieval-fov must be in 1…180 degrees (a pinhole view), got {}",
-        a.retrieval_fov
-    );
     let test = HeldOutCity::new(
         a.retrieval_seed,
         a.retrieval_style,

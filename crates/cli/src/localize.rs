@@ -23,26 +23,26 @@ pub struct DriveArgs {
     /// Drive seed (route, odometry and compass noise).
     #[arg(long, default_value_t = 1)]
     pub drive_seed: u64,
-    /// Frames of the drive.
-    #[arg(long, default_value_t = 150)]
+    /// Frames of the drive, at least 1.
+    #[arg(long, default_value_t = 150, value_parser = crate::args::count)]
     pub frames: usize,
     /// Metres between frames.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = crate::args::positive)]
     pub spacing: f64,
-    /// Horizontal field of view of the camera, degrees.
-    #[arg(long, default_value_t = 90.0)]
+    /// Horizontal field of view of the camera, degrees (1…180).
+    #[arg(long, default_value_t = 90.0, value_parser = crate::args::fov_deg)]
     pub fov: f64,
     /// Lighting of the camera frames: sunny, overcast or dusk.
     #[arg(long, default_value = "sunny")]
     pub condition: Condition,
     /// Camera yaw relative to the vehicle, degrees (known to the localizer).
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = crate::args::finite)]
     pub mount_yaw: f64,
-    /// Odometry noise, fraction of the displacement.
-    #[arg(long, default_value_t = 0.02)]
+    /// Odometry noise, fraction of the displacement (≥ 0).
+    #[arg(long, default_value_t = 0.02, allow_hyphen_values = true, value_parser = crate::args::non_negative)]
     pub odometry_sigma: f64,
-    /// Compass noise, degrees.
-    #[arg(long, default_value_t = 3.6)]
+    /// Compass noise, degrees (≥ 0).
+    #[arg(long, default_value_t = 3.6, allow_hyphen_values = true, value_parser = crate::args::non_negative)]
     pub compass_sigma: f64,
 }
 
@@ -90,8 +90,8 @@ pub struct PriorArgs {
     /// start (synthetic drives and sequences with truth).
     #[arg(long, value_name = "E,N", allow_hyphen_values = true)]
     pub prior_offset: Option<String>,
-    /// Prior standard deviation, metres.
-    #[arg(long, default_value_t = 900.0)]
+    /// Prior standard deviation, metres (> 0).
+    #[arg(long, default_value_t = 900.0, allow_hyphen_values = true, value_parser = crate::args::positive)]
     pub sigma: f64,
     /// Or a uniform prior over the whole database area.
     #[arg(long, conflicts_with_all = ["prior", "prior_offset"])]
@@ -126,12 +126,12 @@ impl PriorArgs {
 #[derive(Args, Debug, Clone)]
 pub struct FilterArgs {
     /// Number of particles.
-    #[arg(long, default_value_t = 30_000)]
+    #[arg(long, default_value_t = 30_000, value_parser = crate::args::count)]
     pub particles: usize,
     /// σ of the Gaussian similarity model (relative to the best particle);
     /// by default the model's own (`rewag calibrate --write`), or else the
     /// paper's 0.1.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::args::positive)]
     pub similarity_sigma: Option<f64>,
     /// Resample with multinomial every step instead of systematic when ESS
     /// falls below 98% (the ablation).

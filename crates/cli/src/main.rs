@@ -3,6 +3,7 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod args;
 mod bench;
 mod calibrate;
 mod db;

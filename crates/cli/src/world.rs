@@ -30,10 +30,10 @@ pub struct WorldArgs {
     #[arg(long, default_value_t = 120)]
     frames: usize,
     /// Metres between drive frames.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = crate::args::positive)]
     spacing: f64,
     /// Camera mount yaw relative to the vehicle, degrees (paper's Boston car: 30).
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = crate::args::finite)]
     mount_yaw: f64,
     /// Poses along the drive at which to write a tile, 90° and 72° views and a panorama.
     #[arg(long, default_value_t = 4)]

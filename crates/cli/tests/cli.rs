@@ -293,3 +293,80 @@ fn calibrate_writes_a_sigma_that_the_demo_then_uses() {
         "{asked}"
     );
 }
+
+/// Flags whose values cannot mean anything are refused by the parser,
+/// before a model is loaded or a database built (#22), naming the range.
+#[test]
+fn meaningless_numbers_are_refused_before_any_work() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let out = out.to_str().unwrap();
+    let localize = |flag: &str, value: &str| {
+        rewag(&[
+            "localize",
+            "--model",
+            "no-such.safetensors",
+            "--db",
+            "no-such.db",
+            "--city",
+            "7",
+            "--prior-offset",
+            "0,0",
+            "--out",
+            out,
+            flag,
+            value,
+        ])
+    };
+    for (flag, value, says) in [
+        ("--odometry-sigma", "nan", "finite"),
+        ("--odometry-sigma", "-1", "≥ 0"),
+        ("--compass-sigma", "nan", "finite"),
+        ("--mount-yaw", "nan", "finite"),
+        ("--fov", "0", "1…180"),
+        ("--fov", "400", "1…180"),
+        ("--sigma", "0", "> 0"),
+        ("--similarity-sigma", "-0.1", "> 0"),
+        ("--frames", "0", "at least 1"),
+        ("--particles", "0", "at least 1"),
+    ] {
+        let r = localize(flag, value);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success(), "{flag} {value} was accepted");
+        assert!(
+            err.contains(flag) && err.contains(says),
+            "{flag} {value}: {err}"
+        );
+        // Refused by the parser: the missing model was never opened.
+        assert!(!err.contains("no-such"), "{flag} {value}: {err}");
+    }
+    for args in [
+        &["demo", "--frames", "0"][..],
+        &[
+            "build-db",
+            "--model",
+            "m",
+            "--out",
+            "o",
+            "--city",
+            "7",
+            "--tile-px",
+            "0",
+        ],
+        &[
+            "build-db", "--model", "m", "--out", "o", "--city", "7", "--batch", "0",
+        ],
+        &["calibrate", "--model", "m", "--fov", "0"],
+        &["eval", "retrieval", "--fov", "180"],
+        &["world", "--out", out, "--mount-yaw", "inf"],
+    ] {
+        let r = rewag(args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success(), "{args:?} was accepted");
+        assert!(err.contains("invalid value"), "{args:?}: {err}");
+    }
+    assert!(
+        !std::path::Path::new(out).exists(),
+        "a refused run wrote {out}"
+    );
+}
