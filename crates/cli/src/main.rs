@@ -67,8 +67,37 @@ enum Command {
     Bench(bench::BenchArgs),
 }
 
-fn main() -> Result<()> {
-    match Cli::parse().command {
+/// A user error prints its message and causes, never a backtrace (with
+/// `RUST_BACKTRACE` set, anyhow's `Debug` would print one); a bug panics
+/// and keeps Rust's panic report.
+fn main() -> std::process::ExitCode {
+    match run(Cli::parse().command) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{}", report(&e));
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// "Error: …" and each cause on its own line, leaving out a cause whose
+/// text the line before already ends with (an I/O error wrapped with its
+/// path would otherwise print twice).
+fn report(e: &anyhow::Error) -> String {
+    let mut out = format!("Error: {e}");
+    let mut last = e.to_string();
+    for cause in e.chain().skip(1) {
+        let text = cause.to_string();
+        if !last.ends_with(&text) {
+            out.push_str(&format!("\n  caused by: {text}"));
+        }
+        last = text;
+    }
+    out
+}
+
+fn run(command: Command) -> Result<()> {
+    match command {
         Command::Grid(a) => grid::run(a),
         Command::Locate(a) => grid::locate(a),
         Command::World(a) => world::run(a),
@@ -79,5 +108,22 @@ fn main() -> Result<()> {
         Command::Eval(a) => eval::run(a),
         Command::Calibrate(a) => calibrate::run(a),
         Command::Bench(a) => bench::run(a),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::report;
+
+    #[test]
+    fn a_cause_repeated_at_the_end_of_its_context_is_printed_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
+        let e = anyhow::Error::new(io)
+            .context("m.safetensors: No such file")
+            .context("loading the model m.safetensors");
+        assert_eq!(
+            report(&e),
+            "Error: loading the model m.safetensors\n  caused by: m.safetensors: No such file"
+        );
     }
 }

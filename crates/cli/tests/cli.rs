@@ -370,3 +370,20 @@ fn meaningless_numbers_are_refused_before_any_work() {
         "a refused run wrote {out}"
     );
 }
+
+/// A user error prints its message, once per cause, and no backtrace even
+/// with `RUST_BACKTRACE=1` in the environment (#22).
+#[test]
+fn user_errors_print_their_message_not_a_backtrace() {
+    let out = Command::new(env!("CARGO_BIN_EXE_rewag"))
+        .args(["demo", "--model", "no-such-model.safetensors"])
+        .env("RUST_BACKTRACE", "1")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.starts_with("Error: loading the model"), "{err}");
+    assert!(!err.to_lowercase().contains("backtrace"), "{err}");
+    assert_eq!(err.matches("No such file").count(), 1, "{err}");
+    assert!(err.lines().count() <= 3, "{err}");
+}
