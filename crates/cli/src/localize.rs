@@ -221,10 +221,13 @@ pub struct LocalizeArgs {
     drive: DriveArgs,
     /// Or an image sequence: CSV with timestamp, image, lat, lon, heading,
     /// odom_east, odom_north (heading and odometry required here).
-    #[arg(long, value_name = "CSV", conflicts_with = "kitti")]
+    /// A synthetic drive's flags (`--city`, `--frames`, …) mean nothing
+    /// with it and are refused.
+    #[arg(long, value_name = "CSV", conflicts_with_all = ["kitti", "city", "frames", "drive_seed", "spacing", "condition", "odometry_sigma", "compass_sigma"])]
     sequence: Option<PathBuf>,
-    /// Or a KITTI raw drive folder (oxts/ and image_02/).
-    #[arg(long, value_name = "DIR")]
+    /// Or a KITTI raw drive folder (oxts/ and image_02/); as with
+    /// `--sequence`, a synthetic drive's flags are refused.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["city", "frames", "drive_seed", "spacing", "condition", "odometry_sigma", "compass_sigma"])]
     kitti: Option<PathBuf>,
     #[command(flatten)]
     prior: PriorArgs,

@@ -30,8 +30,14 @@ fn recipes(dir: &Path) -> Vec<(PathBuf, TrainConfig)> {
 
 #[test]
 fn every_recipe_parses_and_every_shipped_model_matches_its_recipe() {
-    let shipped = recipes(&root().join("configs"));
+    let (quick, shipped): (Vec<_>, Vec<_>) = recipes(&root().join("configs"))
+        .into_iter()
+        .partition(|(p, _)| p.ends_with("quick.toml"));
     assert!(shipped.len() >= 5, "{} shipped recipes", shipped.len());
+    // The quick recipe is for trying training: it must not overwrite a
+    // shipped model.
+    assert_eq!(quick.len(), 1, "configs/quick.toml is missing");
+    assert!(!quick[0].1.out.starts_with("models"));
     for (path, cfg) in &shipped {
         assert!(
             cfg.out.starts_with("models"),

@@ -21,14 +21,29 @@ pub struct SequenceRow {
     pub odometry: Option<Enu>,
 }
 
-/// Reads `sequence.csv` (or any CSV of that form).
+/// Reads `sequence.csv` (or any CSV of that form) and checks that every
+/// image it lists exists, so that a missing one is found before the first
+/// frame, not when its frame comes.
 pub fn read(csv: &Path) -> Result<Vec<SequenceRow>, DataError> {
     let text = read_text(csv)?;
-    parse(&text, csv)
+    let rows = parse(&text, csv)?;
+    if let Some(r) = rows.iter().find(|r| !r.image.is_file()) {
+        return Err(DataError::field(
+            csv,
+            r.line,
+            "image",
+            format!("{} does not exist", r.image.display()),
+        ));
+    }
+    Ok(rows)
 }
 
 /// Parses the CSV text; `path` names it in errors and anchors image paths.
+///
+/// A UTF-8 byte-order mark (a spreadsheet's export) is skipped; a header
+/// with no rows is an error (a drive of no frames localizes nothing).
 pub fn parse(text: &str, path: &Path) -> Result<Vec<SequenceRow>, DataError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut rows = lines(text);
     let (hline, header) = rows
         .next()
@@ -106,6 +121,13 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<SequenceRow>, DataError> {
             odometry,
         });
     }
+    if out.is_empty() {
+        return Err(DataError::line(
+            path,
+            hline,
+            "no frames: the header is followed by no rows",
+        ));
+    }
     Ok(out)
 }
 
@@ -139,5 +161,35 @@ mod tests {
             .to_string();
         assert!(e.contains("lat/lon"), "{e}");
         assert!(parse("", p).is_err());
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_skipped_and_no_rows_is_an_error() {
+        let p = Path::new("/data/run/sequence.csv");
+        let rows = parse("\u{feff}timestamp,image,lat,lon\n0,a.png,42.36,-71.06\n", p).unwrap();
+        assert_eq!(rows.len(), 1);
+        let e = parse("timestamp,image,lat,lon\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("sequence.csv:1") && e.contains("no frames"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_missing_image_is_found_before_any_frame() {
+        let dir = tempfile::tempdir().unwrap();
+        let csv = dir.path().join("sequence.csv");
+        std::fs::write(dir.path().join("a.png"), b"").unwrap();
+        std::fs::write(
+            &csv,
+            "timestamp,image,lat,lon\n0,a.png,42.36,-71.06\n1,b.png,42.37,-71.06\n",
+        )
+        .unwrap();
+        let e = read(&csv).unwrap_err().to_string();
+        assert!(e.contains("sequence.csv:3") && e.contains("b.png"), "{e}");
+        std::fs::write(dir.path().join("b.png"), b"").unwrap();
+        assert_eq!(read(&csv).unwrap().len(), 2);
     }
 }
