@@ -3,7 +3,7 @@
 
 use crate::db::load_model;
 use crate::grid::{latlon, numbers};
-use crate::source::CityArgs;
+use crate::source::{CityArgs, CitySource};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use image::RgbImage;
@@ -115,6 +115,28 @@ impl PriorArgs {
             (None, None) => bail!("give a prior: --prior LAT,LON, --prior-offset E,N or --uniform"),
             (Some(_), Some(_)) => bail!("give --prior or --prior-offset, not both"),
         };
+        // A prior whose 3σ square misses the database cannot be localized
+        // in it: every particle would start (and stay) outside.
+        let (min, max) = grid.bounds();
+        let reach = 3.0 * self.sigma;
+        if centre.x + reach < min.x
+            || centre.x - reach > max.x
+            || centre.y + reach < min.y
+            || centre.y - reach > max.y
+        {
+            bail!(
+                "the prior ({:.0} m east, {:.0} m north of the database's origin, σ {} m) \
+                 lies more than 3σ outside the database, which spans {:.0}…{:.0} m east and \
+                 {:.0}…{:.0} m north",
+                centre.x,
+                centre.y,
+                self.sigma,
+                min.x,
+                max.x,
+                min.y,
+                max.y
+            );
+        }
         Ok(Initialization::Gaussian {
             centre,
             sigma: self.sigma,
@@ -434,6 +456,18 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
     let grid = *db.grid();
     let city = a.city.build()?;
     let (steps, summary) = if let Some(city) = &city {
+        // The frames' city must be the one the database was built from: a
+        // database of another seed, layout or size localizes nothing, and
+        // nothing in the run would say so.
+        let frames_from = rewag_data::sources::SatelliteSource::describe(&CitySource { city });
+        if db.meta().source != frames_from {
+            bail!(
+                "{} was built from {}, but the frames come from {frames_from}: \
+                 give the city flags (--city, --style, --size-km) the database was built with",
+                a.db.display(),
+                db.meta().source
+            );
+        }
         let drive = a.drive.drive(city)?;
         let truth0 = drive.frames.first().map(|f| f.truth.position);
         let prior = a.prior.initialization(&grid, truth0)?;

@@ -387,3 +387,65 @@ fn user_errors_print_their_message_not_a_backtrace() {
     assert_eq!(err.matches("No such file").count(), 1, "{err}");
     assert!(err.lines().count() <= 3, "{err}");
 }
+
+/// A database of another city than the frames', and a prior far outside
+/// the database, are refused before the first frame (#22): both used to
+/// run to the end and report a track hundreds of metres off.
+#[test]
+fn frames_from_another_city_and_a_prior_outside_the_database_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let db = tmp.path().join("city7.db.safetensors");
+    let model = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../models/synthetic-small.safetensors");
+    let model = model.to_str().unwrap();
+    let built = rewag(&[
+        "build-db",
+        "--model",
+        model,
+        "--city",
+        "7",
+        "--size-km",
+        "0.6",
+        "--out",
+        db.to_str().unwrap(),
+    ]);
+    assert!(
+        built.status.success(),
+        "{}",
+        String::from_utf8_lossy(&built.stderr)
+    );
+    let out = tmp.path().join("run");
+    let localize = |rest: &[&str]| {
+        rewag(
+            &[
+                &["localize", "--model", model, "--db", db.to_str().unwrap()][..],
+                &["--out", out.to_str().unwrap(), "--frames", "2"],
+                rest,
+            ]
+            .concat(),
+        )
+    };
+    for city in [
+        &["--city", "8", "--size-km", "0.6"][..],
+        &["--city", "7", "--size-km", "1"],
+        &["--city", "7", "--size-km", "0.6", "--style", "organic"],
+    ] {
+        let r = localize(&[city, &["--prior-offset", "0,0", "--sigma", "100"]].concat());
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success(), "{city:?} was accepted");
+        assert!(
+            err.contains("was built from") && err.contains("seed 7"),
+            "{city:?}: {err}"
+        );
+    }
+    let same = ["--city", "7", "--size-km", "0.6"];
+    let r = localize(&[&same[..], &["--prior-offset", "1e9,0", "--sigma", "100"]].concat());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("3σ outside the database"),
+        "{err}"
+    );
+    // Right city, prior inside: it runs.
+    let r = localize(&[&same[..], &["--prior-offset", "50,0", "--sigma", "100"]].concat());
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+}
