@@ -51,21 +51,33 @@ fn coords(points: impl Iterator<Item = LatLon>) -> String {
 }
 
 /// A FeatureCollection: the estimated track, the true track when known.
+/// A track of one position is a Point (RFC 7946 wants two or more positions
+/// in a LineString); no positions, no feature.
 pub fn geojson(steps: &[StepRecord], frame: &LocalFrame) -> String {
-    let mut features = vec![format!(
-        r#"{{"type":"Feature","properties":{{"name":"estimate"}},"geometry":{{"type":"LineString","coordinates":[{}]}}}}"#,
-        coords(steps.iter().map(|r| r.latlon))
-    )];
+    let estimate: Vec<LatLon> = steps.iter().map(|r| r.latlon).collect();
     let truth: Vec<LatLon> = steps
         .iter()
         .filter_map(|r| r.truth.map(|t| frame.to_latlon(t)))
         .collect();
-    if !truth.is_empty() {
-        features.push(format!(
-            r#"{{"type":"Feature","properties":{{"name":"truth"}},"geometry":{{"type":"LineString","coordinates":[{}]}}}}"#,
-            coords(truth.into_iter())
-        ));
-    }
+    let features: Vec<String> = [("estimate", estimate), ("truth", truth)]
+        .into_iter()
+        .filter_map(|(name, track)| {
+            let geometry = match track.len() {
+                0 => return None,
+                1 => format!(
+                    r#"{{"type":"Point","coordinates":{}}}"#,
+                    coords(track.into_iter())
+                ),
+                _ => format!(
+                    r#"{{"type":"LineString","coordinates":[{}]}}"#,
+                    coords(track.into_iter())
+                ),
+            };
+            Some(format!(
+                r#"{{"type":"Feature","properties":{{"name":"{name}"}},"geometry":{geometry}}}"#
+            ))
+        })
+        .collect();
     format!(
         r#"{{"type":"FeatureCollection","features":[{}]}}"#,
         features.join(",")

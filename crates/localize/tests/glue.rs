@@ -205,6 +205,17 @@ fn a_run_writes_a_consistent_track() {
     );
     assert!((est[0][1].as_f64().unwrap() - first.lat).abs() < 1e-7);
 
+    // One step: a Point each (a LineString needs two positions, RFC 7946).
+    let gj: serde_json::Value =
+        serde_json::from_str(&output::geojson(&steps[..1], db.grid().frame())).unwrap();
+    for f in gj["features"].as_array().unwrap() {
+        assert_eq!(f["geometry"]["type"], "Point", "{f}");
+        assert_eq!(f["geometry"]["coordinates"].as_array().unwrap().len(), 2);
+    }
+    let gj: serde_json::Value =
+        serde_json::from_str(&output::geojson(&[], db.grid().frame())).unwrap();
+    assert!(gj["features"].as_array().unwrap().is_empty());
+
     let gpx = output::gpx(&steps);
     assert_eq!(gpx.matches("<trkpt ").count(), 5);
     assert!(gpx.starts_with("<?xml") && gpx.trim_end().ends_with("</gpx>"));
