@@ -64,6 +64,63 @@ pub fn count(s: &str) -> Result<usize, String> {
     }
 }
 
+/// Makes `dir` (and its parents) and checks that a file can be written in
+/// it, so that a run into an unwritable folder fails before its work, not
+/// after.
+pub fn writable_folder(dir: &std::path::Path) -> anyhow::Result<()> {
+    use anyhow::Context;
+    if dir.is_file() {
+        anyhow::bail!("--out {} is a file, not a folder", dir.display());
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let probe = dir.join(".rewag-write-probe");
+    std::fs::write(&probe, b"").with_context(|| format!("{} is not writable", dir.display()))?;
+    std::fs::remove_file(&probe).with_context(|| format!("removing {}", probe.display()))?;
+    Ok(())
+}
+
+/// Checks that an output file can be made at `path`: not an existing
+/// folder, its folder made and writable.
+pub fn writable_file(path: &std::path::Path) -> anyhow::Result<()> {
+    if path.is_dir() {
+        anyhow::bail!("--out {} is a folder; give a file name", path.display());
+    }
+    match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => writable_folder(dir),
+        _ => writable_folder(std::path::Path::new(".")),
+    }
+}
+
+/// Bytes of memory the filter holds per particle: the state, weights and
+/// per-step buffers (about 84 measured at 10⁸ particles), with a margin.
+pub const BYTES_PER_PARTICLE: f64 = 96.0;
+
+/// Memory the system can give a new allocation now (Linux: MemAvailable of
+/// /proc/meminfo); `None` where it cannot be read.
+pub fn available_memory() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024.0)
+}
+
+/// Refuses a particle count whose state alone would not fit in the memory
+/// available (a run that asks too much is aborted by the allocator, or
+/// swaps for hours).
+pub fn particles_fit(particles: usize) -> anyhow::Result<()> {
+    let need = particles as f64 * BYTES_PER_PARTICLE;
+    if let Some(available) = available_memory() {
+        if need > available {
+            anyhow::bail!(
+                "--particles {particles} needs about {:.1} GB for the filter, and {:.1} GB are available",
+                need / 1e9,
+                available / 1e9
+            );
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -86,5 +143,37 @@ mod tests {
         assert_eq!(count("64"), Ok(64));
         assert!(count("0").unwrap_err().contains("at least 1"));
         assert!(count("-1").is_err());
+    }
+
+    #[test]
+    fn output_paths_are_checked_before_work() {
+        let tmp = tempfile::tempdir().unwrap();
+        let nested = tmp.path().join("a/b");
+        writable_folder(&nested).unwrap();
+        assert!(nested.is_dir());
+        assert!(
+            std::fs::read_dir(&nested).unwrap().next().is_none(),
+            "probe left behind"
+        );
+        let file = tmp.path().join("f");
+        std::fs::write(&file, b"x").unwrap();
+        assert!(writable_folder(&file)
+            .unwrap_err()
+            .to_string()
+            .contains("is a file"));
+        assert!(writable_file(&nested)
+            .unwrap_err()
+            .to_string()
+            .contains("is a folder"));
+        writable_file(&tmp.path().join("c/db.safetensors")).unwrap();
+    }
+
+    #[test]
+    fn a_particle_count_beyond_memory_is_refused() {
+        particles_fit(30_000).unwrap();
+        if available_memory().is_some() {
+            let e = particles_fit(10_000_000_000).unwrap_err().to_string();
+            assert!(e.contains("GB"), "{e}");
+        }
     }
 }

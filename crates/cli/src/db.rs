@@ -84,6 +84,7 @@ pub fn build_db(
 }
 
 pub fn run(a: BuildDbArgs) -> Result<()> {
+    crate::args::writable_file(&a.out)?;
     let model = load_model(&a.model)?;
     let city = a.source.city.build()?;
     let grid = a.source.grid(city.as_ref())?;

@@ -70,6 +70,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         seed: a.seed,
     };
     filter.config(None)?;
+    crate::args::writable_folder(&a.out)?;
     let model = load_model(&model_path)?;
     let config = filter.config_for(&model)?;
     let city = City::new(CityConfig {

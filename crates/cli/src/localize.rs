@@ -184,6 +184,7 @@ impl FilterArgs {
     /// (if any), checked: called with `None` before a database is built or
     /// a model loaded, so that a bad flag is refused first.
     pub fn config(&self, model_sigma: Option<f64>) -> Result<LocalizerConfig> {
+        crate::args::particles_fit(self.particles)?;
         let mut filter = FilterConfig {
             particles: self.particles,
             seed: self.seed,
@@ -449,6 +450,7 @@ pub fn localize_and_write(
 
 pub fn run(a: LocalizeArgs) -> Result<()> {
     a.filter.config(None)?;
+    crate::args::writable_folder(&a.output.out)?;
     let model = load_model(&a.model)?;
     let config = a.filter.config_for(&model)?;
     let db = Database::open(&a.db)?;

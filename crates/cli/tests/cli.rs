@@ -449,3 +449,78 @@ fn frames_from_another_city_and_a_prior_outside_the_database_are_refused() {
     let r = localize(&[&same[..], &["--prior-offset", "50,0", "--sigma", "100"]].concat());
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
 }
+
+/// Output paths that cannot be written and particle counts beyond memory
+/// are refused before the model is even read (#22): they used to fail after
+/// the whole build or drive, or abort the process.
+#[test]
+fn unwritable_outputs_and_too_many_particles_are_refused_first() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_str().unwrap();
+    let file = tmp.path().join("a-file");
+    std::fs::write(&file, b"x").unwrap();
+    let file = file.to_str().unwrap();
+    let cases: [(&[&str], &str); 3] = [
+        (
+            &[
+                "build-db",
+                "--model",
+                "no-such-model",
+                "--city",
+                "7",
+                "--out",
+                dir,
+            ],
+            "is a folder",
+        ),
+        (
+            &[
+                "localize",
+                "--model",
+                "no-such-model",
+                "--db",
+                "d",
+                "--city",
+                "7",
+                "--uniform",
+                "--out",
+                file,
+            ],
+            "is a file",
+        ),
+        (
+            &["demo", "--model", "no-such-model", "--out", file],
+            "is a file",
+        ),
+    ];
+    for (args, says) in cases {
+        let r = rewag(args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success() && err.contains(says), "{args:?}: {err}");
+        assert!(
+            !err.contains("no-such-model"),
+            "{args:?} read the model first: {err}"
+        );
+    }
+    if std::path::Path::new("/proc/meminfo").exists() {
+        let r = rewag(&[
+            "localize",
+            "--model",
+            "no-such-model",
+            "--db",
+            "d",
+            "--city",
+            "7",
+            "--uniform",
+            "--particles",
+            "10000000000",
+            "--out",
+            dir,
+        ]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(
+            !r.status.success() && err.contains("GB are available"),
+            "{err}"
+        );
+    }
+}
