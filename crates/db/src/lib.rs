@@ -61,6 +61,27 @@ pub enum DbError {
     },
 }
 
+/// Why descriptors cannot be a model's: the first tile (grid index) whose
+/// descriptor has a non-finite value or is neither of unit length nor zero
+/// (the network writes unit vectors, or zero where its features vanish;
+/// random bytes, a truncated write or a NaN-producing input are caught
+/// here), or `None` when all are sound.
+pub fn unsound_descriptor(values: &[f32], dim: usize, first_index: usize) -> Option<String> {
+    for (k, d) in values.chunks(dim.max(1)).enumerate() {
+        let index = first_index + k;
+        if let Some(v) = d.iter().find(|v| !v.is_finite()) {
+            return Some(format!("tile {index}: descriptor holds {v}"));
+        }
+        let norm = d.iter().map(|v| f64::from(*v).powi(2)).sum::<f64>().sqrt();
+        if (norm - 1.0).abs() > 1e-3 && norm > 1e-6 {
+            return Some(format!(
+                "tile {index}: descriptor of length {norm:.4}, not a unit vector"
+            ));
+        }
+    }
+    None
+}
+
 /// What a database is: everything but the descriptors themselves.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DbMeta {
@@ -151,12 +172,18 @@ impl Database {
         if !start.is_multiple_of(4) {
             return Err(bad("descriptor data are not 4-byte aligned".into()));
         }
-        Ok(Self {
+        let db = Self {
             path: path.to_path_buf(),
             meta,
             map,
             start,
-        })
+        };
+        // A few milliseconds per thousand tiles: damage is found here, not
+        // as a silently wrong likelihood.
+        if let Some(why) = unsound_descriptor(db.descriptors(), db.meta.dim, 0) {
+            return Err(bad(why));
+        }
+        Ok(db)
     }
 
     pub fn meta(&self) -> &DbMeta {
@@ -287,9 +314,31 @@ pub fn build(
     let total = grid.len();
     let chunks = total.div_ceil(batch);
     let chunk_path = |k: usize| partial.join(format!("batch-{k:07}.f32"));
+    let rows_of = |k: usize| batch.min(total - k * batch);
+    // A finished batch is trusted only if it is whole and sound; a damaged
+    // one is computed again.
+    let sound = |k: usize| -> Result<bool, DbError> {
+        let file = chunk_path(k);
+        if !file.exists() {
+            return Ok(false);
+        }
+        let bytes = std::fs::read(&file).map_err(io(&file))?;
+        if bytes.len() != 4 * rows_of(k) * meta.dim {
+            return Ok(false);
+        }
+        let values: Vec<f32> = bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes")))
+            .collect();
+        Ok(unsound_descriptor(&values, meta.dim, k * batch).is_none())
+    };
+    let mut finished = vec![false; chunks];
+    for (k, f) in finished.iter_mut().enumerate() {
+        *f = sound(k)?;
+    }
     let resumed = (0..chunks)
-        .filter(|&k| chunk_path(k).exists())
-        .map(|k| batch.min(total - k * batch))
+        .filter(|&k| finished[k])
+        .map(rows_of)
         .sum::<usize>();
     let mut done = resumed;
     progress(Progress {
@@ -299,7 +348,7 @@ pub fn build(
     });
     for k in 0..chunks {
         let file = chunk_path(k);
-        if file.exists() {
+        if finished[k] {
             continue;
         }
         let range = k * batch..((k + 1) * batch).min(total);
@@ -319,6 +368,12 @@ pub fn build(
             .collect::<Result<_, _>>()?;
         let refs: Vec<&RgbImage> = images.iter().collect();
         let values = model.tile_descriptors(&refs);
+        if let Some(why) = unsound_descriptor(&values, meta.dim, range.start) {
+            return Err(DbError::Format {
+                path: path.display().to_string(),
+                why: format!("the model gave an unusable descriptor, not written: {why}"),
+            });
+        }
         let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
         write_atomic(&file, &bytes)?;
         done += range.len();
@@ -360,6 +415,8 @@ fn assemble(
         source: e.into_error(),
     })?;
     f.sync_all().map_err(io(&tmp))?;
+    // Whole and sound before it replaces anything.
+    Database::open(&tmp)?;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
     }

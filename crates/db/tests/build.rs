@@ -210,6 +210,26 @@ fn damaged_files_are_errors() {
             b[8] = b'#';
             b
         }),
+        // Issue #22: random bytes over part of the descriptor block were
+        // accepted, as were non-finite descriptors.
+        ("random descriptor bytes", {
+            let mut b = bytes.clone();
+            let n = b.len();
+            let mut x = 0x9e37_79b9_7f4a_7c15u64;
+            for v in &mut b[n - 4000..n - 3000] {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                *v = x as u8;
+            }
+            b
+        }),
+        ("a NaN descriptor", {
+            let mut b = bytes.clone();
+            let n = b.len();
+            b[n - 8..n - 4].copy_from_slice(&f32::NAN.to_le_bytes());
+            b
+        }),
     ] {
         let p = dir.path().join(format!("{name}.safetensors"));
         std::fs::write(&p, damaged).unwrap();
@@ -221,6 +241,35 @@ fn damaged_files_are_errors() {
             "{name}: {e}"
         );
     }
+    // A finished batch damaged while the build was interrupted is computed
+    // again, not assembled into the database.
+    let (cut, whole) = (dir.path().join("cut.safetensors"), path.clone());
+    let mut failing = CityTiles {
+        city: &city,
+        fail_after: Some(40),
+        served: 0,
+    };
+    assert!(build(&cut, &model, &mut failing, grid, OPTIONS, |_| {}).is_err());
+    let partial = dir.path().join("cut.safetensors.partial");
+    let first = partial.join("batch-0000000.f32");
+    let len = std::fs::metadata(&first).unwrap().len() as usize;
+    std::fs::write(&first, vec![0x41u8; len]).unwrap(); // random-looking, right size
+    let second = partial.join("batch-0000001.f32");
+    let half = std::fs::read(&second).unwrap()[..len / 2].to_vec();
+    std::fs::write(&second, half).unwrap(); // truncated
+    let mut resumed = None;
+    let mut source = CityTiles {
+        city: &city,
+        fail_after: None,
+        served: 0,
+    };
+    build(&cut, &model, &mut source, grid, OPTIONS, |p| {
+        resumed.get_or_insert(p.resumed);
+    })
+    .unwrap();
+    assert_eq!(resumed, Some(0), "the damaged batches were trusted");
+    assert!(std::fs::read(&whole).unwrap() == std::fs::read(&cut).unwrap());
+
     // A model file is not a database.
     let m = dir.path().join("model.safetensors");
     model.save(&m).unwrap();
