@@ -346,11 +346,8 @@ pub fn build(
         total,
         resumed,
     });
-    for k in 0..chunks {
+    for k in (0..chunks).filter(|&k| !finished[k]) {
         let file = chunk_path(k);
-        if finished[k] {
-            continue;
-        }
         let range = k * batch..((k + 1) * batch).min(total);
         let images: Vec<RgbImage> = range
             .clone()
