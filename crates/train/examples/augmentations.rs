@@ -3,32 +3,32 @@
 //! sunny-only protocol's training), side by side in one PNG: what a person
 //! looks at to judge whether the augmentation covers the test light.
 //!
-//!   cargo run --release -p rewag-train --example augmentations -- OUT.png [SEED]
+//!   cargo run --release -p rewag-train --example augmentations -- OUT.png [RECIPE.toml] [SEED]
 //!
-//! The strengths are those of `STRENGTH` below (a starting point for a
-//! recipe's `[photometric]`), with Fancy PCA at σ = 0.1 first.
+//! Each augmentation is the recipe's (default `configs/synthetic-small.toml`):
+//! the view rendered under a sun drawn from `[pairs.sun]` when it has one,
+//! then Fancy PCA and `[photometric]`, at the sunny view's FOV so that the
+//! nine line up.
 
 use image::{Rgb, RgbImage};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use rewag_geo::Enu;
-use rewag_train::augment::{augment, Photometric};
+use rewag_train::augment::augment;
 use rewag_train::pairs::road_position;
+use rewag_train::trainer::TrainConfig;
 use rewag_world::{Camera, City, CityConfig, Condition, Style};
-
-const STRENGTH: Photometric = Photometric {
-    brightness: 0.8,
-    contrast: 0.5,
-    gamma: 0.4,
-    temperature: 0.25,
-    desaturate: 0.7,
-    blur: 1.0,
-};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let out = args.next().ok_or("usage: augmentations OUT.png [SEED]")?;
+    let usage = "usage: augmentations OUT.png [RECIPE.toml] [SEED]";
+    let out = args.next().ok_or(usage)?;
+    let recipe = args
+        .next()
+        .unwrap_or_else(|| "configs/synthetic-small.toml".into());
     let seed: u64 = args.next().map_or(Ok(3), |s| s.parse())?;
+    let text = std::fs::read_to_string(&recipe).map_err(|e| format!("{recipe}: {e}"))?;
+    let cfg: TrainConfig = toml::from_str(&text).map_err(|e| format!("{recipe}: {e}"))?;
     let city = City::new(CityConfig {
         seed: 303,
         style: Style::Organic,
@@ -42,8 +42,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut row: Vec<RgbImage> = vec![sunny.clone()];
     for k in 0..6 {
         let mut r = Pcg64Mcg::seed_from_u64(seed * 100 + k);
-        let v = rewag_train::fancy_pca::augment(&sunny, 0.1, &mut r);
-        row.push(augment(&v, &STRENGTH, &mut r));
+        let v = match cfg.pairs.sun {
+            Some(sun) => {
+                let az = r.random_range(sun.azimuth_deg[0]..=sun.azimuth_deg[1]);
+                let el = r.random_range(sun.elevation_deg[0]..=sun.elevation_deg[1]);
+                city.view_lit(&cam, &Condition::Sunny.lighting().with_sun(az, el))
+            }
+            None => sunny.clone(),
+        };
+        let v = rewag_train::fancy_pca::augment(&v, cfg.fancy_pca, &mut r);
+        row.push(augment(&v, &cfg.photometric, &mut r));
     }
     row.push(city.view(&cam, Condition::Overcast));
     row.push(city.view(&cam, Condition::Dusk));
@@ -62,7 +70,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     rewag_world::export::save_png(std::path::Path::new(&out), &sheet)?;
     println!(
-        "{out}: top left sunny; then six augmentations (Fancy PCA 0.1 and {STRENGTH:?}); bottom middle overcast, bottom right dusk"
+        "{out}: top left sunny; then six augmentations of {recipe} (sun {:?}, Fancy PCA {}, {:?}); bottom middle overcast, bottom right dusk",
+        cfg.pairs.sun, cfg.fancy_pca, cfg.photometric
     );
     Ok(())
 }
