@@ -198,24 +198,36 @@ fn eval_retrieval_says_which_grid_it_measured_on() {
 fn bad_filter_settings_are_refused_before_any_database_is_built() {
     let out = tempfile::tempdir().unwrap();
     let dir = out.path().to_str().unwrap();
-    for (args, why) in [
-        (vec!["demo", "--particles", "0"], "at least one particle"),
-        (vec!["demo", "--similarity-sigma", "0"], "similarity.sigma"),
+    // Refused by the argument parser (the flag and the range named), or by
+    // the filter's own check (the setting and the flags named).
+    for (args, flag, why) in [
+        (
+            vec!["demo", "--particles", "0"],
+            "--particles",
+            "at least 1",
+        ),
+        (
+            vec!["demo", "--similarity-sigma", "0"],
+            "--similarity-sigma",
+            "> 0",
+        ),
         (
             vec!["eval", "c1", "--similarity-sigma=-1"],
+            "--similarity-sigma",
             "similarity.sigma",
         ),
-        (vec!["eval", "c1", "--tempering-ess", "2"], "tempering_ess"),
+        (
+            vec!["eval", "c1", "--tempering-ess", "2"],
+            "--similarity-sigma",
+            "tempering_ess",
+        ),
     ] {
         let mut args = args.clone();
         args.extend(["--out", dir]);
         let o = rewag(&args);
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "{args:?} ran");
-        assert!(
-            err.contains(why) && err.contains("--similarity-sigma"),
-            "{args:?}: {err}"
-        );
+        assert!(err.contains(why) && err.contains(flag), "{args:?}: {err}");
         let written: Vec<_> = std::fs::read_dir(out.path()).unwrap().collect();
         assert!(written.is_empty(), "{args:?} wrote {written:?}");
     }

@@ -144,13 +144,14 @@ fn killed_build_db_resumes_to_the_same_database() {
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(err.contains("not by this model"), "{err}");
 
-    // With tempering, the first frame of a uniform start (a sharp
-    // measurement on a wide cloud) is tempered, and track.csv says by how
-    // much; a target outside (0, 1] is refused.
+    // With tempering, the first frame of a uniform start is tempered when
+    // its measurement is sharp (σ 0.02, far below any model's noise: alone
+    // it would leave a few particles), and track.csv says by how much; a
+    // target outside (0, 1] is refused.
     let r = localize(
         &shipped_model(),
         &whole,
-        &["--tempering-ess", "0.9"],
+        &["--tempering-ess", "0.9", "--similarity-sigma", "0.02"],
         "tempered",
     );
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
