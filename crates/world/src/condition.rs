@@ -60,12 +60,15 @@ pub struct Lighting {
     pub saturation: f32,
 }
 
+/// Unit vector towards a sun at `azimuth_deg` (clockwise from north) and
+/// `elevation_deg` above the horizon, in (east, north, up).
+fn sun(azimuth_deg: f64, elevation_deg: f64) -> [f64; 3] {
+    let (az, el) = (azimuth_deg.to_radians(), elevation_deg.to_radians());
+    [az.sin() * el.cos(), az.cos() * el.cos(), el.sin()]
+}
+
 impl Condition {
     pub fn lighting(self) -> Lighting {
-        let sun = |az: f64, el: f64| {
-            let (az, el) = (az.to_radians(), el.to_radians());
-            [az.sin() * el.cos(), az.cos() * el.cos(), el.sin()]
-        };
         match self {
             Self::Sunny => Lighting {
                 sun: sun(150.0, 55.0),
@@ -115,8 +118,7 @@ impl Lighting {
     /// clockwise from north and elevation above the horizon, degrees (a
     /// sunny day at another hour; the sky's colours stay).
     pub fn with_sun(mut self, azimuth_deg: f64, elevation_deg: f64) -> Self {
-        let (az, el) = (azimuth_deg.to_radians(), elevation_deg.to_radians());
-        self.sun = [az.sin() * el.cos(), az.cos() * el.cos(), el.sin()];
+        self.sun = sun(azimuth_deg, elevation_deg);
         self
     }
 

@@ -174,16 +174,20 @@ fn drives_follow_the_roads_with_the_papers_noise() {
     }
 }
 
+/// The third frame of a short drive (a pose on a road, looking along it).
+fn third_frame(c: &City) -> rewag_world::Frame {
+    c.drive(DriveConfig {
+        frames: 3,
+        ..DriveConfig::default()
+    })
+    .unwrap()
+    .frames[2]
+}
+
 #[test]
 fn a_street_view_shows_road_below_and_sky_above() {
     let c = city(7, Style::Grid);
-    let f = c
-        .drive(DriveConfig {
-            frames: 3,
-            ..DriveConfig::default()
-        })
-        .unwrap()
-        .frames[2];
+    let f = third_frame(&c);
     let img = c.view(
         &Camera::street(f.truth.position, f.truth.heading, 90.0, 129, 64),
         Condition::Sunny,
@@ -241,13 +245,7 @@ fn an_organic_city_has_a_river_with_bridges() {
 #[test]
 fn the_sun_moved_relights_the_view_and_in_its_place_changes_nothing() {
     let c = city(7, Style::Grid);
-    let f = c
-        .drive(DriveConfig {
-            frames: 3,
-            ..DriveConfig::default()
-        })
-        .unwrap()
-        .frames[2];
+    let f = third_frame(&c);
     let cam = Camera::street(f.truth.position, f.truth.heading, 90.0, 128, 64);
     let sunny = c.view(&cam, Condition::Sunny);
     let light = Condition::Sunny.lighting();
