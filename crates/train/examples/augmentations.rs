@@ -11,11 +11,11 @@
 //! nine line up.
 
 use image::{Rgb, RgbImage};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_geo::Enu;
-use rewag_train::augment::augment;
 use rewag_train::pairs::road_position;
+use rewag_train::sampling::augmented;
 use rewag_train::trainer::TrainConfig;
 use rewag_world::{Camera, City, CityConfig, Condition, Style};
 
@@ -42,16 +42,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut row: Vec<RgbImage> = vec![sunny.clone()];
     for k in 0..6 {
         let mut r = Pcg64Mcg::seed_from_u64(seed * 100 + k);
-        let v = match cfg.pairs.sun {
-            Some(sun) => {
-                let az = r.random_range(sun.azimuth_deg[0]..=sun.azimuth_deg[1]);
-                let el = r.random_range(sun.elevation_deg[0]..=sun.elevation_deg[1]);
-                city.view_lit(&cam, &Condition::Sunny.lighting().with_sun(az, el))
-            }
-            None => sunny.clone(),
-        };
-        let v = rewag_train::fancy_pca::augment(&v, cfg.fancy_pca, &mut r);
-        row.push(augment(&v, &cfg.photometric, &mut r));
+        let v = cfg.pairs.ground_view(&city, &cam, Condition::Sunny, &mut r);
+        row.push(augmented(&cfg, v, &mut r));
     }
     row.push(city.view(&cam, Condition::Overcast));
     row.push(city.view(&cam, Condition::Dusk));

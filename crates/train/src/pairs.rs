@@ -70,18 +70,22 @@ impl SunRange {
         Ok(())
     }
 
-    fn draw(&self, rng: &mut impl Rng) -> (f64, f64) {
-        let uniform = |[lo, hi]: [f64; 2], rng: &mut dyn rand::RngCore| {
-            if lo < hi {
-                rng.random_range(lo..hi)
-            } else {
-                lo
-            }
-        };
+    /// One sun: (azimuth, elevation), degrees.
+    pub fn draw(&self, rng: &mut impl Rng) -> (f64, f64) {
         (
-            uniform(self.azimuth_deg, rng),
-            uniform(self.elevation_deg, rng),
+            uniform_in(self.azimuth_deg, rng),
+            uniform_in(self.elevation_deg, rng),
         )
+    }
+}
+
+/// A draw from [lo, hi), or `lo` without a draw when the range is empty (so
+/// a fixed value leaves the generator where it was).
+fn uniform_in([lo, hi]: [f64; 2], rng: &mut impl Rng) -> f64 {
+    if lo < hi {
+        rng.random_range(lo..hi)
+    } else {
+        lo
     }
 }
 
@@ -103,10 +107,25 @@ impl PairConfig {
     /// One view's FOV: `fov_deg`, or drawn from the range when one is set
     /// (no draw otherwise, so a fixed-FOV recipe's batches do not change).
     pub fn fov(&self, rng: &mut impl Rng) -> f64 {
-        match self.fov_range_deg {
-            Some([lo, hi]) if lo < hi => rng.random_range(lo..hi),
-            Some([lo, _]) => lo,
-            None => self.fov_deg,
+        self.fov_range_deg
+            .map_or(self.fov_deg, |range| uniform_in(range, rng))
+    }
+
+    /// The ground view through `cam` in `condition`, under a sun drawn from
+    /// `sun` when there is one.
+    pub fn ground_view(
+        &self,
+        city: &City,
+        cam: &Camera,
+        condition: Condition,
+        rng: &mut impl Rng,
+    ) -> RgbImage {
+        match self.sun {
+            Some(sun) => {
+                let (azimuth, elevation) = sun.draw(rng);
+                city.view_lit(cam, &condition.lighting().with_sun(azimuth, elevation))
+            }
+            None => city.view(cam, condition),
         }
     }
 }
@@ -217,13 +236,7 @@ pub fn example_at(city: &City, cfg: &PairConfig, position: Enu, rng: &mut impl R
         cfg.ground_size[0],
         cfg.ground_size[1],
     );
-    let ground = match cfg.sun {
-        Some(sun) => {
-            let (azimuth, elevation) = sun.draw(rng);
-            city.view_lit(&cam, &condition.lighting().with_sun(azimuth, elevation))
-        }
-        None => city.view(&cam, condition),
-    };
+    let ground = cfg.ground_view(city, &cam, condition, rng);
     let tile_at = |offset: [f64; 2]| {
         tile(
             city,

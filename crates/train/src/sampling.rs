@@ -6,6 +6,7 @@
 use crate::pairs::{anywhere_tile, example, example_at, road_position, road_position_near};
 use crate::pairs::{AnywhereTile, Example};
 use crate::trainer::{ExampleSource, TrainConfig, TrainError};
+use image::RgbImage;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rayon::prelude::*;
@@ -124,15 +125,22 @@ pub fn batch_at(
                 }
                 ExampleSource::Vigor(v) => (usize::MAX, v.example(&cfg.pairs, &mut rng)?),
             };
-            if cfg.fancy_pca > 0.0 {
-                e.ground = crate::fancy_pca::augment(&e.ground, cfg.fancy_pca, &mut rng);
-            }
-            if !cfg.photometric.is_off() {
-                e.ground = crate::augment::augment(&e.ground, &cfg.photometric, &mut rng);
-            }
+            e.ground = augmented(cfg, e.ground, &mut rng);
             Ok((c, e))
         })
         .collect()
+}
+
+/// A training view under the recipe's colour augmentation: Fancy PCA, then
+/// the photometric transforms (each skipped, drawing nothing, when off).
+pub fn augmented(cfg: &TrainConfig, mut ground: RgbImage, rng: &mut impl rand::Rng) -> RgbImage {
+    if cfg.fancy_pca > 0.0 {
+        ground = crate::fancy_pca::augment(&ground, cfg.fancy_pca, rng);
+    }
+    if !cfg.photometric.is_off() {
+        ground = crate::augment::augment(&ground, &cfg.photometric, rng);
+    }
+    ground
 }
 
 /// The anywhere tiles of step `step` (`TrainConfig::anywhere_negatives`),
