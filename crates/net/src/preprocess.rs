@@ -20,10 +20,6 @@ pub fn chw(img: &RgbImage, size: [usize; 2], norm: Normalization) -> Vec<f32> {
         &resized
     };
     let mut out = vec![0.0f32; 3 * h * w];
-    if norm == Normalization::PerImage {
-        standardize_channels(img, &mut out);
-        return out;
-    }
     for (i, px) in img.pixels().enumerate() {
         for c in 0..3 {
             let v = f32::from(px.0[c]);
@@ -37,27 +33,26 @@ pub fn chw(img: &RgbImage, size: [usize; 2], norm: Normalization) -> Vec<f32> {
                     const MEAN_BGR: [f32; 3] = [103.939, 116.779, 123.68];
                     (2 - c, v - MEAN_BGR[2 - c])
                 }
-                Normalization::PerImage => unreachable!("standardized above"),
+                Normalization::PerImage => (c, v / 255.0),
             };
             out[plane * h * w + i] = value;
         }
     }
+    if norm == Normalization::PerImage {
+        standardize_channels(&mut out, h * w);
+    }
     out
 }
 
-/// `Normalization::PerImage` into `out` (CHW). The deviation has a floor of
-/// 2/255, so that a flat channel (a black frame, a uniform sky) is centred,
-/// not amplified noise.
-fn standardize_channels(img: &RgbImage, out: &mut [f32]) {
-    let n = (img.width() * img.height()) as usize;
+/// `Normalization::PerImage`: each plane of `n` values of `chw` (in [0, 1])
+/// minus its mean, over its deviation. The deviation has a floor of 2/255,
+/// so that a flat channel (a black frame, a uniform sky) is centred, not
+/// amplified noise.
+fn standardize_channels(chw: &mut [f32], n: usize) {
     if n == 0 {
         return;
     }
-    for c in 0..3 {
-        let plane = &mut out[c * n..(c + 1) * n];
-        for (o, px) in plane.iter_mut().zip(img.pixels()) {
-            *o = f32::from(px.0[c]) / 255.0;
-        }
+    for plane in chw.chunks_mut(n) {
         let mean = plane.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64;
         let var = plane
             .iter()
