@@ -380,18 +380,20 @@ pub fn build(
             resumed,
         });
     }
-    assemble(path, &meta, &partial, chunks, chunk_path)?;
+    let db = assemble(path, &meta, &partial, chunks, chunk_path)?;
     std::fs::remove_dir_all(&partial).map_err(io(&partial))?;
-    Database::open(path)
+    Ok(db)
 }
 
+/// Writes the database from its batches, opens (and so checks) it, and only
+/// then moves it to `path`.
 fn assemble(
     path: &Path,
     meta: &DbMeta,
     partial: &Path,
     chunks: usize,
     chunk_path: impl Fn(usize) -> PathBuf,
-) -> Result<(), DbError> {
+) -> Result<Database, DbError> {
     let mut metadata = BTreeMap::new();
     metadata.insert(
         META_KEY.to_string(),
@@ -412,12 +414,15 @@ fn assemble(
         source: e.into_error(),
     })?;
     f.sync_all().map_err(io(&tmp))?;
-    // Whole and sound before it replaces anything.
-    Database::open(&tmp)?;
+    // Whole and sound before it replaces anything. The map stays valid
+    // across the rename (the same file under another name).
+    let mut db = Database::open(&tmp)?;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
     }
-    std::fs::rename(&tmp, path).map_err(io(path))
+    std::fs::rename(&tmp, path).map_err(io(path))?;
+    db.path = path.to_path_buf();
+    Ok(db)
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DbError> {

@@ -18,6 +18,35 @@ struct CityTiles<'a> {
     served: usize,
 }
 
+impl<'a> CityTiles<'a> {
+    fn whole(city: &'a City) -> Self {
+        Self {
+            city,
+            fail_after: None,
+            served: 0,
+        }
+    }
+
+    fn cut_after(city: &'a City, tiles: usize) -> Self {
+        Self {
+            fail_after: Some(tiles),
+            ..Self::whole(city)
+        }
+    }
+}
+
+/// Builds (or finishes) `path` from the whole source: how many tiles the
+/// build found finished, and how many it had to render.
+fn finish(path: &std::path::Path, model: &Model, city: &City, grid: TileGrid) -> (usize, usize) {
+    let mut resumed = None;
+    let mut source = CityTiles::whole(city);
+    build(path, model, &mut source, grid, OPTIONS, |p| {
+        resumed.get_or_insert(p.resumed);
+    })
+    .unwrap();
+    (resumed.unwrap(), source.served)
+}
+
 impl SatelliteSource for CityTiles<'_> {
     fn describe(&self) -> String {
         format!("test city {}", self.city.config().seed)
@@ -59,11 +88,7 @@ fn descriptors_are_the_models_on_the_sources_tiles() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("db.safetensors");
     let mut seen = Vec::new();
-    let mut source = CityTiles {
-        city: &city,
-        fail_after: None,
-        served: 0,
-    };
+    let mut source = CityTiles::whole(&city);
     let db = build(&path, &model, &mut source, grid, OPTIONS, |p| {
         seen.push(p.done)
     })
@@ -120,37 +145,20 @@ fn an_interrupted_build_resumes_to_the_same_bytes() {
     let (city, grid, model) = setup();
     let dir = tempfile::tempdir().unwrap();
     let whole = dir.path().join("whole.safetensors");
-    let mut source = CityTiles {
-        city: &city,
-        fail_after: None,
-        served: 0,
-    };
+    let mut source = CityTiles::whole(&city);
     build(&whole, &model, &mut source, grid, OPTIONS, |_| {}).unwrap();
 
     let cut = dir.path().join("cut.safetensors");
-    let mut failing = CityTiles {
-        city: &city,
-        fail_after: Some(40),
-        served: 0,
-    };
+    let mut failing = CityTiles::cut_after(&city, 40);
     let err = build(&cut, &model, &mut failing, grid, OPTIONS, |_| {})
         .err()
         .unwrap();
     assert!(err.to_string().contains("interrupted"), "{err}");
     assert!(!cut.exists());
     // Two whole batches of 16 were kept; the third is redone.
-    let mut resumed = None;
-    let mut source = CityTiles {
-        city: &city,
-        fail_after: None,
-        served: 0,
-    };
-    build(&cut, &model, &mut source, grid, OPTIONS, |p| {
-        resumed.get_or_insert(p.resumed);
-    })
-    .unwrap();
-    assert_eq!(resumed, Some(32));
-    assert_eq!(source.served, 70 - 32);
+    let (resumed, served) = finish(&cut, &model, &city, grid);
+    assert_eq!(resumed, 32);
+    assert_eq!(served, 70 - 32);
     assert!(std::fs::read(&whole).unwrap() == std::fs::read(&cut).unwrap());
     assert!(
         !dir.path().join("cut.safetensors.partial").exists(),
@@ -159,18 +167,10 @@ fn an_interrupted_build_resumes_to_the_same_bytes() {
 
     // A partial build of another model is not silently mixed in.
     let other = Model::new(NetConfig::tiny(), &Device::flex(), 11).unwrap();
-    let mut failing = CityTiles {
-        city: &city,
-        fail_after: Some(20),
-        served: 0,
-    };
+    let mut failing = CityTiles::cut_after(&city, 20);
     let third = dir.path().join("third.safetensors");
     assert!(build(&third, &model, &mut failing, grid, OPTIONS, |_| {}).is_err());
-    let mut source = CityTiles {
-        city: &city,
-        fail_after: None,
-        served: 0,
-    };
+    let mut source = CityTiles::whole(&city);
     match build(&third, &other, &mut source, grid, OPTIONS, |_| {}) {
         Err(DbError::OtherPartial { found, .. }) => assert!(found.contains(&model.hash())),
         r => panic!("expected OtherPartial, got {:?}", r.err()),
@@ -190,11 +190,7 @@ fn damaged_files_are_errors() {
 
     let (city, grid, model) = setup();
     let path = dir.path().join("db.safetensors");
-    let mut source = CityTiles {
-        city: &city,
-        fail_after: None,
-        served: 0,
-    };
+    let mut source = CityTiles::whole(&city);
     build(&path, &model, &mut source, grid, OPTIONS, |_| {}).unwrap();
     let bytes = std::fs::read(&path).unwrap();
     for (name, damaged) in [
@@ -244,11 +240,7 @@ fn damaged_files_are_errors() {
     // A finished batch damaged while the build was interrupted is computed
     // again, not assembled into the database.
     let (cut, whole) = (dir.path().join("cut.safetensors"), path.clone());
-    let mut failing = CityTiles {
-        city: &city,
-        fail_after: Some(40),
-        served: 0,
-    };
+    let mut failing = CityTiles::cut_after(&city, 40);
     assert!(build(&cut, &model, &mut failing, grid, OPTIONS, |_| {}).is_err());
     let partial = dir.path().join("cut.safetensors.partial");
     let first = partial.join("batch-0000000.f32");
@@ -257,17 +249,8 @@ fn damaged_files_are_errors() {
     let second = partial.join("batch-0000001.f32");
     let half = std::fs::read(&second).unwrap()[..len / 2].to_vec();
     std::fs::write(&second, half).unwrap(); // truncated
-    let mut resumed = None;
-    let mut source = CityTiles {
-        city: &city,
-        fail_after: None,
-        served: 0,
-    };
-    build(&cut, &model, &mut source, grid, OPTIONS, |p| {
-        resumed.get_or_insert(p.resumed);
-    })
-    .unwrap();
-    assert_eq!(resumed, Some(0), "the damaged batches were trusted");
+    let (resumed, _) = finish(&cut, &model, &city, grid);
+    assert_eq!(resumed, 0, "the damaged batches were trusted");
     assert!(std::fs::read(&whole).unwrap() == std::fs::read(&cut).unwrap());
 
     // A model file is not a database.
