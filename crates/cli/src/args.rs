@@ -2,7 +2,8 @@
 //! (NaN, a negative noise, a field of view no pinhole camera has) is refused
 //! by clap with the valid range, before any work starts.
 
-fn number(s: &str) -> Result<f64, String> {
+/// Any finite number (an angle, an offset); the other parsers start here.
+pub fn finite(s: &str) -> Result<f64, String> {
     let v: f64 = s
         .trim()
         .parse()
@@ -14,14 +15,9 @@ fn number(s: &str) -> Result<f64, String> {
     }
 }
 
-/// Any finite number (an angle, an offset).
-pub fn finite(s: &str) -> Result<f64, String> {
-    number(s)
-}
-
 /// A finite number ≥ 0 (a noise level: 0 is noiseless).
 pub fn non_negative(s: &str) -> Result<f64, String> {
-    let v = number(s)?;
+    let v = finite(s)?;
     if v >= 0.0 {
         Ok(v)
     } else {
@@ -31,7 +27,7 @@ pub fn non_negative(s: &str) -> Result<f64, String> {
 
 /// A finite number > 0 (a spread, a distance).
 pub fn positive(s: &str) -> Result<f64, String> {
-    let v = number(s)?;
+    let v = finite(s)?;
     if v > 0.0 {
         Ok(v)
     } else {
@@ -41,7 +37,7 @@ pub fn positive(s: &str) -> Result<f64, String> {
 
 /// A pinhole camera's horizontal field of view, degrees: 1 ≤ FOV < 180.
 pub fn fov_deg(s: &str) -> Result<f64, String> {
-    let v = number(s)?;
+    let v = finite(s)?;
     if (1.0..180.0).contains(&v) {
         Ok(v)
     } else {

@@ -472,9 +472,21 @@ fn unwritable_outputs_and_too_many_particles_are_refused_first() {
     let file = tmp.path().join("a-file");
     std::fs::write(&file, b"x").unwrap();
     let file = file.to_str().unwrap();
-    let cases: [(&[&str], &str); 3] = [
+    // A localize run whose model and database do not exist: anything that
+    // reads them first fails on them instead.
+    const LOCALIZE: &[&str] = &[
+        "localize",
+        "--model",
+        "no-such-model",
+        "--db",
+        "d",
+        "--city",
+        "7",
+        "--uniform",
+    ];
+    let cases: [(Vec<&str>, &str); 3] = [
         (
-            &[
+            vec![
                 "build-db",
                 "--model",
                 "no-such-model",
@@ -485,28 +497,14 @@ fn unwritable_outputs_and_too_many_particles_are_refused_first() {
             ],
             "is a folder",
         ),
+        ([LOCALIZE, &["--out", file]].concat(), "is a file"),
         (
-            &[
-                "localize",
-                "--model",
-                "no-such-model",
-                "--db",
-                "d",
-                "--city",
-                "7",
-                "--uniform",
-                "--out",
-                file,
-            ],
-            "is a file",
-        ),
-        (
-            &["demo", "--model", "no-such-model", "--out", file],
+            vec!["demo", "--model", "no-such-model", "--out", file],
             "is a file",
         ),
     ];
     for (args, says) in cases {
-        let r = rewag(args);
+        let r = rewag(&args);
         let err = String::from_utf8_lossy(&r.stderr);
         assert!(!r.status.success() && err.contains(says), "{args:?}: {err}");
         assert!(
@@ -515,20 +513,7 @@ fn unwritable_outputs_and_too_many_particles_are_refused_first() {
         );
     }
     if std::path::Path::new("/proc/meminfo").exists() {
-        let r = rewag(&[
-            "localize",
-            "--model",
-            "no-such-model",
-            "--db",
-            "d",
-            "--city",
-            "7",
-            "--uniform",
-            "--particles",
-            "10000000000",
-            "--out",
-            dir,
-        ]);
+        let r = rewag(&[LOCALIZE, &["--particles", "10000000000", "--out", dir]].concat());
         let err = String::from_utf8_lossy(&r.stderr);
         assert!(
             !r.status.success() && err.contains("GB are available"),
