@@ -60,6 +60,16 @@ pub fn count(s: &str) -> Result<usize, String> {
     }
 }
 
+/// An RFC 3339 / ISO 8601 date and time with its offset
+/// ("2011-09-26T13:02:25Z", "2026-06-01T08:00:00+02:00"), in UTC.
+pub fn start_time(s: &str) -> Result<chrono::DateTime<chrono::Utc>, String> {
+    chrono::DateTime::parse_from_rfc3339(s.trim())
+        .map(|t| t.to_utc())
+        .map_err(|e| {
+            format!("{s:?} is not an ISO 8601 date and time with an offset, e.g. 2011-09-26T13:02:25Z ({e})")
+        })
+}
+
 /// Makes `dir` (and its parents) and checks that a file can be written in
 /// it, so that a run into an unwritable folder fails before its work, not
 /// after.

@@ -6,9 +6,11 @@ use crate::localize::{city_map, localize_and_write, DriveArgs, OutputArgs};
 use crate::source::CitySource;
 use anyhow::{Context, Result};
 use clap::Args;
+use rewag_db::Database;
 use rewag_filter::Initialization;
 use rewag_geo::{Enu, TileGrid};
 use rewag_localize::output;
+use rewag_net::Model;
 use rewag_world::{City, CityConfig, Condition, Style};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -56,6 +58,19 @@ pub struct DemoArgs {
     similarity_sigma: Option<f64>,
 }
 
+/// The database a previous demo run left at `path`, if it opens and was
+/// built by `model` over `grid` from this city at the model's tile size;
+/// anything else is rebuilt.
+fn reusable(path: &Path, model: &Model, grid: &TileGrid, source: &CitySource) -> Option<Database> {
+    let db = Database::open(path).ok()?;
+    let meta = db.meta();
+    let same = db.check_model(model).is_ok()
+        && meta.grid == *grid
+        && meta.tile_px == model.config.sat_size[1] as u32
+        && meta.source == rewag_data::sources::SatelliteSource::describe(source);
+    same.then_some(db)
+}
+
 pub fn run(a: DemoArgs) -> Result<()> {
     let start = Instant::now();
     let model_path = a
@@ -93,14 +108,17 @@ pub fn run(a: DemoArgs) -> Result<()> {
         a.seed,
         &model.hash()[..12]
     ));
-    let db = build_db(
-        &db_path,
-        &model,
-        &mut CitySource { city: &city },
-        grid,
-        None,
-        64,
-    )?;
+    let mut source = CitySource { city: &city };
+    let db = match reusable(&db_path, &model, &grid, &source) {
+        Some(db) => {
+            eprintln!(
+                "      reusing {} (same model, grid and city)",
+                db_path.display()
+            );
+            db
+        }
+        None => build_db(&db_path, &model, &mut source, grid, None, 64)?,
+    };
     let drive_args = DriveArgs {
         drive_seed: a.seed,
         frames: a.frames,
@@ -129,6 +147,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let outputs = OutputArgs {
         out: a.out.clone(),
         clouds: Vec::new(),
+        start_time: chrono::DateTime::UNIX_EPOCH,
     };
     let (steps, summary) = localize_and_write(
         &model,
@@ -147,22 +166,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         "{}",
         output::table_row(&format!("demo: grid city seed {}", a.seed), &summary)
     );
-    let n = steps.len().max(1) as f64;
-    let ms = |f: fn(&rewag_localize::Timing) -> std::time::Duration| {
-        steps
-            .iter()
-            .map(|s| f(&s.timing).as_secs_f64())
-            .sum::<f64>()
-            / n
-            * 1e3
-    };
-    println!(
-        "per frame: backbone {:.2} ms, shortcut {:.2} ms, filter {:.2} ms ({} particles)",
-        ms(|t| t.backbone),
-        ms(|t| t.shortcut),
-        ms(|t| t.filter),
-        a.particles
-    );
+    println!("{}", output::Latency::of(&steps).line(a.particles));
     println!(
         "{} — figures: track.png, error.png, particles-*.png; track: track.csv, track.geojson, track.gpx",
         a.out.display()

@@ -12,7 +12,7 @@ use rewag_filter::{FilterConfig, Initialization, RunSummary, SimilarityModel};
 use rewag_geo::{Enu, TileGrid};
 use rewag_localize::{figures, output, FrameInput, Localizer, LocalizerConfig, StepRecord};
 use rewag_net::Model;
-use rewag_world::export::{save_png, write_atomic};
+use rewag_world::export::write_atomic;
 use rewag_world::{Camera, City, Condition, Drive, DriveConfig};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -227,6 +227,12 @@ pub struct OutputArgs {
     /// first, a quarter, half and last).
     #[arg(long, value_delimiter = ',')]
     pub clouds: Vec<usize>,
+    /// The date and time of timestamp 0, for the GPX points' `<time>`
+    /// (ISO 8601 with an offset). The default reads the frames' timestamps
+    /// as Unix time; KITTI's are seconds after midnight, so give the
+    /// drive's date, e.g. 2011-09-26T00:00:00Z.
+    #[arg(long, default_value = "1970-01-01T00:00:00Z", value_parser = crate::args::start_time)]
+    pub start_time: chrono::DateTime<chrono::Utc>,
 }
 
 #[derive(Args, Debug)]
@@ -330,6 +336,12 @@ pub fn city_map(city: &City, grid: &TileGrid, px: u32) -> RgbImage {
     city.square(centre, side, px, Condition::Sunny)
 }
 
+/// Writes a figure (see [`figures::png`]).
+pub fn save_figure(path: &Path, img: &RgbImage) -> Result<()> {
+    let bytes = figures::png(img).with_context(|| format!("encoding {}", path.display()))?;
+    write_atomic(path, &bytes).with_context(|| format!("writing {}", path.display()))
+}
+
 /// Runs the filter over `count` frames (loaded one at a time by `frame`),
 /// calling `each` after every step; progress every 10 frames unless quiet.
 #[allow(clippy::too_many_arguments)]
@@ -399,16 +411,22 @@ pub fn localize_and_write(
         |loc, r| {
             if clouds.contains(&r.index) {
                 let p = loc.particles();
-                let img = figures::particles(
-                    map,
-                    bounds,
-                    (0..p.len())
-                        .step_by((p.len() / 20_000).max(1))
-                        .map(|i| p.position(i)),
-                    r.truth,
-                    r.estimate.mean,
+                let mut weights = Vec::new();
+                p.weights_into(&mut weights);
+                let shown: Vec<(Enu, f64)> = (0..p.len())
+                    .step_by(p.len().div_ceil(8_000).max(1))
+                    .map(|i| (p.position(i), weights[i]))
+                    .collect();
+                let caption = format!(
+                    "frame {} · {:.1} s · {} particles, ESS {:.0}",
+                    r.index,
+                    r.time,
+                    p.len(),
+                    r.estimate.ess
                 );
-                save_png(
+                let img =
+                    figures::particles(map, bounds, &shown, r.truth, r.estimate.mean, &caption);
+                save_figure(
                     &output.out.join(format!("particles-{:04}.png", r.index)),
                     &img,
                 )?;
@@ -424,11 +442,14 @@ pub fn localize_and_write(
     };
     write("track.csv", output::csv(&steps))?;
     write("track.geojson", output::geojson(&steps, grid.frame()))?;
-    write("track.gpx", output::gpx(&steps))?;
+    write(
+        "track.gpx",
+        output::gpx(&steps, grid.frame(), output.start_time),
+    )?;
     let truth: Vec<Enu> = steps.iter().filter_map(|r| r.truth).collect();
     let est = output::estimates(&steps);
     let spread: Vec<f64> = steps.iter().map(|r| r.estimate.spread).collect();
-    save_png(
+    save_figure(
         &o.join("track.png"),
         &figures::track(map, bounds, &truth, &est, &spread, (count / 15).max(1)),
     )?;
@@ -436,15 +457,20 @@ pub fn localize_and_write(
     if summary.is_some() {
         let err: Vec<f64> = steps.iter().filter_map(|r| r.error).collect();
         let rmse: Vec<f64> = steps.iter().filter_map(|r| r.particle_rmse).collect();
-        save_png(
+        save_figure(
             &o.join("error.png"),
             &figures::error_plot(&err, &rmse, grid.tile_side()),
         )?;
-        write(
-            "summary.json",
-            serde_json::to_string_pretty(&summary).expect("summary serializes"),
-        )?;
     }
+    let report = output::Report {
+        frames: steps.len(),
+        accuracy: summary,
+        latency_ms: output::Latency::of(&steps),
+    };
+    write(
+        "summary.json",
+        serde_json::to_string_pretty(&report).expect("the report serializes"),
+    )?;
     Ok((steps, summary))
 }
 
@@ -512,8 +538,8 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
             &a.output,
         )?
     };
-    println!("{}", output::table_header());
     if let Some(s) = summary {
+        println!("{}", output::table_header());
         println!("{}", output::table_row("this run", &s));
     } else if let Some(last) = steps.last() {
         println!(
@@ -521,6 +547,10 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
             last.latlon.lat, last.latlon.lon, last.estimate.spread
         );
     }
+    println!(
+        "{}",
+        output::Latency::of(&steps).line(config.filter.particles)
+    );
     println!("wrote {}", a.output.out.display());
     Ok(())
 }

@@ -181,8 +181,8 @@ impl TrainLog {
         }
     }
 
-    /// The training curve: smoothed loss × 100 (red) and validation
-    /// recall@1 (green), recall@5 (blue) and hit rate (orange), in %.
+    /// The training curve: smoothed loss × 100 and validation recall@1,
+    /// recall@5 and hit rate, in %.
     fn curve(&self) -> image::RgbImage {
         let col = |rows: &[String], k: usize| -> Vec<(f64, f64)> {
             rows.iter()
@@ -208,16 +208,24 @@ impl TrainLog {
                 .collect()
         };
         use image::Rgb;
-        rewag_localize::figures::line_plot(
-            &[
-                (loss, Rgb([235, 40, 40])),
-                (pct(1), Rgb([40, 180, 60])),
-                (pct(2), Rgb([30, 90, 230])),
-                (pct(4), Rgb([240, 150, 0])),
+        use rewag_localize::figures::{line_plot, Plot, Series, YScale};
+        let series = |name: &str, points, colour| Series {
+            name: name.to_string(),
+            points,
+            colour: Rgb(colour),
+        };
+        line_plot(&Plot {
+            x_title: "training step".into(),
+            y_title: "%  (loss × 100)".into(),
+            scale: YScale::Linear { top_at_least: 50.0 },
+            series: vec![
+                series("loss × 100 (smoothed)", loss, [235, 40, 40]),
+                series("validation recall@1", pct(1), [40, 180, 60]),
+                series("validation recall@5", pct(2), [30, 90, 230]),
+                series("validation hit rate", pct(4), [240, 150, 0]),
             ],
-            None,
-            50.0,
-        )
+            reference: None,
+        })
     }
 
     fn finish(mut self, out: &std::path::Path) -> Result<()> {

@@ -62,9 +62,44 @@ fn demo_converges_within_30_m() {
         })
         .count();
     assert!(clouds >= 3, "{clouds} particle-cloud figures");
-    // The figures are real PNGs.
-    let img = image::open(dir.path().join("track.png")).unwrap();
-    assert_eq!(img.width(), 1024);
+    // The figures are real PNGs of their stated size (the map figures
+    // 800 px on their longer side, the demo city square), none over 500 kB.
+    for (f, size) in [
+        ("track.png", (800, 800)),
+        ("error.png", (860, 440)),
+        ("particles-0000.png", (800, 800)),
+        ("particles-0149.png", (800, 800)),
+    ] {
+        let path = dir.path().join(f);
+        let img = image::open(&path).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert_eq!((img.width(), img.height()), size, "{f}");
+        let bytes = std::fs::metadata(&path).unwrap().len();
+        assert!(bytes <= 500 * 1024, "{f} is {bytes} bytes");
+    }
+    // The summary has the paper's columns and the latency split.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["frames"], 150);
+    assert!((summary["final_error"].as_f64().unwrap() - final_error).abs() < 0.05);
+    for stage in ["backbone", "shortcut", "filter", "total"] {
+        let ms = summary["latency_ms"][stage].as_f64().unwrap();
+        assert!(ms > 0.0 && ms < 10_000.0, "{stage}: {ms} ms");
+    }
+    // A second run reuses the database (same model, grid and city) and
+    // gives the same table row.
+    let again = rewag()
+        .args(["demo", "--out", dir.path().to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(again.status.success());
+    let log = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        log.contains("reusing") && !log.contains("build-db:"),
+        "{log}"
+    );
+    let text2 = String::from_utf8_lossy(&again.stdout);
+    assert!(text2.lines().any(|l| l == row), "{text2}");
 }
 
 fn build_db(out: &Path) -> Command {

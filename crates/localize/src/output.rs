@@ -1,10 +1,14 @@
-//! A localized track on disk: the per-step CSV, a GeoJSON track (estimate
-//! and, when known, truth) and a GPX track, plus the paper-style summary.
+//! A localized track on disk: the per-step CSV, GeoJSON and GPX tracks
+//! (estimate and, when known, truth), plus the paper-style summary and the
+//! latency.
 
-use crate::StepRecord;
+use crate::{StepRecord, Timing};
+use chrono::{DateTime, SecondsFormat, TimeDelta, Utc};
 use rewag_filter::{RunSummary, StepMetrics};
 use rewag_geo::{Enu, LatLon, LocalFrame};
+use serde::Serialize;
 use std::fmt::Write as _;
+use std::time::Duration;
 
 fn opt(v: Option<f64>) -> String {
     v.map_or(String::new(), |v| format!("{v:.3}"))
@@ -84,21 +88,105 @@ pub fn geojson(steps: &[StepRecord], frame: &LocalFrame) -> String {
     )
 }
 
-/// A GPX 1.1 track of the estimates (time as seconds after the epoch of
-/// the sequence start is not known, so points carry no `<time>`).
-pub fn gpx(steps: &[StepRecord]) -> String {
-    let mut s = String::from(
-        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<gpx version=\"1.1\" creator=\"rewag\" xmlns=\"http://www.topografix.com/GPX/1/1\">\n<trk><name>rewag estimate</name><trkseg>\n",
+/// The namespace of rewag's GPX extension fields (`<rewag:spread>`).
+pub const GPX_EXTENSION_NS: &str = "https://github.com/rewag/rewag/gpx/1";
+
+/// A GPX 1.1 file: the estimated track, with each point's spread (metres)
+/// as the extension field `<rewag:spread>`, and the true track when known.
+/// Each point's `<time>` is `start` plus the frame's timestamp (seconds),
+/// in UTC to the millisecond.
+pub fn gpx(steps: &[StepRecord], frame: &LocalFrame, start: DateTime<Utc>) -> String {
+    let mut s = format!(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<gpx version=\"1.1\" creator=\"rewag\" xmlns=\"http://www.topografix.com/GPX/1/1\" xmlns:rewag=\"{GPX_EXTENSION_NS}\">\n"
     );
-    for r in steps {
-        let _ = writeln!(
+    let time = |t: f64| {
+        let at = start + TimeDelta::milliseconds((t * 1e3).round() as i64);
+        at.to_rfc3339_opts(SecondsFormat::Millis, true)
+    };
+    let point = |s: &mut String, p: LatLon, t: f64, extension: Option<f64>| {
+        let _ = write!(
             s,
-            "<trkpt lat=\"{:.8}\" lon=\"{:.8}\"></trkpt>",
-            r.latlon.lat, r.latlon.lon
+            "<trkpt lat=\"{:.8}\" lon=\"{:.8}\"><time>{}</time>",
+            p.lat,
+            p.lon,
+            time(t)
         );
+        if let Some(spread) = extension {
+            let _ = write!(
+                s,
+                "<extensions><rewag:spread>{spread:.3}</rewag:spread></extensions>"
+            );
+        }
+        s.push_str("</trkpt>\n");
+    };
+    s.push_str("<trk><name>rewag estimate</name><trkseg>\n");
+    for r in steps {
+        point(&mut s, r.latlon, r.time, Some(r.estimate.spread));
     }
-    s.push_str("</trkseg></trk>\n</gpx>\n");
+    s.push_str("</trkseg></trk>\n");
+    if steps.iter().any(|r| r.truth.is_some()) {
+        s.push_str("<trk><name>truth</name><trkseg>\n");
+        for r in steps {
+            if let Some(t) = r.truth {
+                point(&mut s, frame.to_latlon(t), r.time, None);
+            }
+        }
+        s.push_str("</trkseg></trk>\n");
+    }
+    s.push_str("</gpx>\n");
     s
+}
+
+/// Median per-frame time of each stage, milliseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Latency {
+    pub backbone: f64,
+    pub shortcut: f64,
+    pub filter: f64,
+    /// Median of the frames' totals (not the sum of the medians).
+    pub total: f64,
+}
+
+impl Latency {
+    pub fn of(steps: &[StepRecord]) -> Self {
+        let median = |f: &dyn Fn(&Timing) -> Duration| {
+            let mut v: Vec<f64> = steps
+                .iter()
+                .map(|r| f(&r.timing).as_secs_f64() * 1e3)
+                .collect();
+            v.sort_by(f64::total_cmp);
+            match v.len() {
+                0 => f64::NAN,
+                n if n % 2 == 1 => v[n / 2],
+                n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
+            }
+        };
+        Self {
+            backbone: median(&|t| t.backbone),
+            shortcut: median(&|t| t.shortcut),
+            filter: median(&|t| t.filter),
+            total: median(&|t| t.backbone + t.shortcut + t.filter),
+        }
+    }
+
+    /// "backbone 1.23 ms, shortcut …": the line `demo` and `localize` print.
+    pub fn line(&self, particles: usize) -> String {
+        format!(
+            "per frame (medians): backbone {:.2} ms, shortcut {:.2} ms, filter {:.2} ms, total {:.2} ms ({particles} particles)",
+            self.backbone, self.shortcut, self.filter, self.total
+        )
+    }
+}
+
+/// summary.json: the frame count, the paper's columns when the run has
+/// truth, and the latency.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub frames: usize,
+    /// `None` (absent from the JSON) without truth.
+    #[serde(flatten)]
+    pub accuracy: Option<RunSummary>,
+    pub latency_ms: Latency,
 }
 
 /// The paper's columns for a run with truth; `None` without truth.

@@ -216,9 +216,7 @@ fn a_run_writes_a_consistent_track() {
         serde_json::from_str(&output::geojson(&[], db.grid().frame())).unwrap();
     assert!(gj["features"].as_array().unwrap().is_empty());
 
-    let gpx = output::gpx(&steps);
-    assert_eq!(gpx.matches("<trkpt ").count(), 5);
-    assert!(gpx.starts_with("<?xml") && gpx.trim_end().ends_with("</gpx>"));
+    check_gpx(&steps, db.grid().frame());
 
     let s = output::summary(&steps, 60.0).unwrap();
     assert_eq!(s.steps, 5);
@@ -236,4 +234,155 @@ fn a_run_writes_a_consistent_track() {
         }
     )
     .is_err());
+}
+
+/// The GPX file read back by an independent strict reader (the `gpx`
+/// crate refuses unknown elements and malformed times): GPX 1.1, the
+/// estimate and the truth as tracks, each point at its lat/lon with its
+/// frame's time after the start, the spread as an extension field.
+fn check_gpx(steps: &[rewag_localize::StepRecord], frame: &rewag_geo::LocalFrame) {
+    let start = chrono::DateTime::parse_from_rfc3339("2011-09-26T13:02:25.250Z")
+        .unwrap()
+        .to_utc();
+    let text = output::gpx(steps, frame, start);
+    check_gpx_order(&text);
+    let g = gpx::read(text.as_bytes()).unwrap_or_else(|e| panic!("{e}\n{text}"));
+    assert_eq!(g.version, gpx::GpxVersion::Gpx11);
+    let names: Vec<_> = g.tracks.iter().map(|t| t.name.clone().unwrap()).collect();
+    assert_eq!(names, ["rewag estimate", "truth"]);
+    for (track, truth) in g.tracks.iter().zip([false, true]) {
+        assert_eq!(track.segments.len(), 1);
+        let points = &track.segments[0].points;
+        assert_eq!(points.len(), steps.len());
+        for (p, r) in points.iter().zip(steps) {
+            let want = if truth {
+                frame.to_latlon(r.truth.unwrap())
+            } else {
+                r.latlon
+            };
+            assert!((p.point().y() - want.lat).abs() < 1e-7);
+            assert!((p.point().x() - want.lon).abs() < 1e-7);
+            let at: String = p.time.unwrap().format().unwrap();
+            let got = chrono::DateTime::parse_from_rfc3339(&at).unwrap();
+            let ms = (got.to_utc() - start).num_milliseconds();
+            assert_eq!(ms, (r.time * 1e3).round() as i64, "{at}");
+        }
+    }
+    // One spread per estimate, as written.
+    let spreads: Vec<f64> = text
+        .split("<rewag:spread>")
+        .skip(1)
+        .map(|s| s.split('<').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(spreads.len(), steps.len());
+    for (s, r) in spreads.iter().zip(steps) {
+        assert!((s - r.estimate.spread).abs() < 1e-3);
+    }
+    // Without truth, no truth track.
+    let mut blind = steps.to_vec();
+    for r in &mut blind {
+        r.truth = None;
+    }
+    let g = gpx::read(output::gpx(&blind, frame, start).as_bytes()).unwrap();
+    assert_eq!(g.tracks.len(), 1);
+}
+
+/// The GPX 1.1 schema's content models for the elements rewag writes
+/// (`xsd:sequence`: each child at most in this order), checked on every
+/// element; extension children must be in another namespace.
+fn check_gpx_order(text: &str) {
+    use xml::reader::{EventReader, XmlEvent};
+    const GPX: &str = "http://www.topografix.com/GPX/1/1";
+    let order = |parent: &str| -> &'static [&'static str] {
+        match parent {
+            "gpx" => &["metadata", "wpt", "rte", "trk", "extensions"],
+            "trk" => &[
+                "name",
+                "cmt",
+                "desc",
+                "src",
+                "link",
+                "number",
+                "type",
+                "extensions",
+                "trkseg",
+            ],
+            "trkseg" => &["trkpt", "extensions"],
+            "trkpt" => &[
+                "ele",
+                "time",
+                "magvar",
+                "geoidheight",
+                "name",
+                "cmt",
+                "desc",
+                "src",
+                "link",
+                "sym",
+                "type",
+                "fix",
+                "sat",
+                "hdop",
+                "vdop",
+                "pdop",
+                "ageofdgpsdata",
+                "dgpsid",
+                "extensions",
+            ],
+            _ => &[],
+        }
+    };
+    // (element, namespace, position of the last child in its sequence)
+    let mut stack: Vec<(String, String, usize)> = Vec::new();
+    for event in EventReader::new(text.as_bytes()) {
+        match event.unwrap() {
+            XmlEvent::StartElement {
+                name, attributes, ..
+            } => {
+                let ns = name.namespace.clone().unwrap_or_default();
+                match stack.last_mut() {
+                    None => {
+                        assert_eq!((name.local_name.as_str(), ns.as_str()), ("gpx", GPX));
+                        let attr = |n: &str| attributes.iter().find(|a| a.name.local_name == n);
+                        assert_eq!(attr("version").unwrap().value, "1.1");
+                        assert!(attr("creator").is_some());
+                    }
+                    Some((parent, _, _)) if parent == "extensions" => {
+                        assert_ne!(
+                            ns, GPX,
+                            "extension {} in the GPX namespace",
+                            name.local_name
+                        );
+                    }
+                    Some((parent, parent_ns, last)) if *parent_ns == GPX => {
+                        assert_eq!(ns, GPX, "{} in another namespace", name.local_name);
+                        let at = order(parent)
+                            .iter()
+                            .position(|c| *c == name.local_name)
+                            .unwrap_or_else(|| panic!("<{}> in <{parent}>", name.local_name));
+                        assert!(
+                            at >= *last,
+                            "<{}> out of order in <{parent}>",
+                            name.local_name
+                        );
+                        *last = at;
+                    }
+                    Some(_) => {}
+                }
+                if name.local_name == "trkpt" {
+                    let value = |n: &str| -> f64 {
+                        let a = attributes.iter().find(|a| a.name.local_name == n).unwrap();
+                        a.value.parse().unwrap()
+                    };
+                    assert!((-90.0..=90.0).contains(&value("lat")));
+                    assert!((-180.0..180.0).contains(&value("lon")));
+                }
+                stack.push((name.local_name, ns, 0));
+            }
+            XmlEvent::EndElement { .. } => {
+                stack.pop();
+            }
+            _ => {}
+        }
+    }
 }

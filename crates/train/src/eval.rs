@@ -16,7 +16,7 @@
 use crate::pairs::{on_road, road_position};
 use image::RgbImage;
 use rand::Rng;
-use rewag_geo::{TileGrid, TileId};
+use rewag_geo::{Enu, TileGrid, TileId, TileLocation};
 use rewag_net::shortcut::FrameScorer;
 use rewag_net::{preprocess, Model};
 use rewag_world::{Camera, City, Condition};
@@ -96,6 +96,99 @@ pub fn cell_centres(n: usize) -> Vec<f32> {
     (0..n).map(|k| (k as f32 + 0.5) / n as f32 - 0.5).collect()
 }
 
+/// The in-tile offsets (one axis) at the centres of `per_axis` cells
+/// dividing the part of a tile of `grid` a particle can be in (all of it
+/// unless the tiles overlap).
+pub fn tile_offsets(grid: &TileGrid, per_axis: usize) -> Vec<f32> {
+    let reach = (grid.stride() / grid.tile_side()) as f32;
+    cell_centres(per_axis)
+        .into_iter()
+        .map(|d| d * reach)
+        .collect()
+}
+
+/// A random road pose inside `grid` and a random heading: where a
+/// retrieval query is taken. `None` when the pose falls outside every tile.
+pub fn road_query(
+    city: &City,
+    grid: &TileGrid,
+    rng: &mut impl Rng,
+) -> Option<(Enu, TileLocation, f64)> {
+    let (lo, hi) = grid.bounds();
+    let p = loop {
+        let p = road_position(city, rng);
+        if p.x > lo.x && p.x < hi.x && p.y > lo.y && p.y < hi.y {
+            break p;
+        }
+    };
+    let truth = grid.locate(p)?;
+    Some((p, truth, rng.random_range(0.0..std::f64::consts::TAU)))
+}
+
+/// One query view scored against every tile.
+pub struct QueryScores {
+    /// Each tile's score, row-major as the grid: for a pose-aware model the
+    /// best over the offsets at the query's heading.
+    pub scores: Vec<f32>,
+    /// The true tile's score at the true heading and offset.
+    pub at_truth: f32,
+    /// Mean over tiles of max − min score over the offsets.
+    pub offset_span: f64,
+}
+
+/// Scores the view `img` (taken at `heading` in `truth`) against the unit
+/// descriptors `tiles` [tiles × D] of `grid`, each tile at the best of the
+/// in-tile `offsets` (one axis, as fractions of the tile side).
+pub fn score_query(
+    model: &Model,
+    grid: &TileGrid,
+    tiles: &[f32],
+    img: &RgbImage,
+    heading: f64,
+    truth: TileLocation,
+    offsets: &[f32],
+) -> QueryScores {
+    let c = &model.config;
+    let dim = c.descriptor_dim();
+    let n = tiles.len() / dim.max(1);
+    let frame = model.ground_frame(preprocess::batch(
+        &[img],
+        c.ground_size,
+        c.normalization,
+        &model.device,
+    ));
+    let scorer = FrameScorer::new(model.pose_basis(&frame));
+    let mut spans = 0.0f64;
+    let scores: Vec<f32> = (0..n)
+        .map(|t| {
+            let coef = scorer.tile(&tiles[t * dim..(t + 1) * dim]);
+            let (worst, best) = offsets
+                .iter()
+                .flat_map(|&dx| offsets.iter().map(move |&dy| (dx, dy)))
+                .map(|(dx, dy)| scorer.similarity(&coef, c.pose.encode(heading as f32, dx, dy)))
+                .fold((f32::MAX, f32::MIN), |(w, b), s| (w.min(s), b.max(s)));
+            spans += f64::from(best - worst);
+            best
+        })
+        .collect();
+    let ti = grid
+        .index(truth.tile)
+        .expect("the true tile is in the grid");
+    let at_truth = scorer.similarity(
+        &scorer.tile(&tiles[ti * dim..(ti + 1) * dim]),
+        c.pose.encode(
+            heading as f32,
+            truth.offset.dx as f32,
+            truth.offset.dy as f32,
+        ),
+    );
+    QueryScores {
+        scores,
+        at_truth,
+        offset_span: spans / n.max(1) as f64,
+    }
+}
+
 /// Recall of `queries` random road views (FOV, size, condition given),
 /// pose-aware candidates scored at the best of an `offsets_per_axis`² grid
 /// of cell centres ([`ISSUE_OFFSETS`] for the issue's protocol; 1: the tile
@@ -114,8 +207,6 @@ pub fn recall(
     offsets_per_axis: usize,
     rng: &mut impl Rng,
 ) -> Recall {
-    let c = &model.config;
-    let dim = c.descriptor_dim();
     let n = grid.len();
     let (mut r1, mut r5, mut r1pct, mut hit, mut done) = (0, 0, 0, 0, 0);
     // [road-centred, off-road-centred] × [queries, recalled at 1%].
@@ -124,57 +215,22 @@ pub fn recall(
     let mut beaten = 0.0f64;
     let mut span = 0.0f64;
     let top_pct = top_one_percent(n);
-    let (lo, hi) = grid.bounds();
-    let reach = (grid.stride() / grid.tile_side()) as f32;
-    let offsets: Vec<f32> = cell_centres(offsets_per_axis)
-        .into_iter()
-        .map(|d| d * reach)
-        .collect();
+    let offsets = tile_offsets(grid, offsets_per_axis);
     for _ in 0..queries {
-        let p = loop {
-            let p = road_position(city, rng);
-            if p.x > lo.x && p.x < hi.x && p.y > lo.y && p.y < hi.y {
-                break p;
-            }
-        };
-        let Some(truth) = grid.locate(p) else {
+        let Some((p, truth, heading)) = road_query(city, grid, rng) else {
             continue;
         };
-        let heading = rng.random_range(0.0..std::f64::consts::TAU);
         let img = city.view(
             &Camera::street(p, heading, fov_deg, view[0], view[1]),
             condition,
         );
-        let frame = model.ground_frame(preprocess::batch(
-            &[&img],
-            c.ground_size,
-            c.normalization,
-            &model.device,
-        ));
-        let scorer = FrameScorer::new(model.pose_basis(&frame));
-        let mut spans = 0.0f64;
-        let scores: Vec<f32> = (0..n)
-            .map(|t| {
-                let coef = scorer.tile(&tiles[t * dim..(t + 1) * dim]);
-                let (worst, best) = offsets
-                    .iter()
-                    .flat_map(|&dx| offsets.iter().map(move |&dy| (dx, dy)))
-                    .map(|(dx, dy)| scorer.similarity(&coef, c.pose.encode(heading as f32, dx, dy)))
-                    .fold((f32::MAX, f32::MIN), |(w, b), s| (w.min(s), b.max(s)));
-                spans += f64::from(best - worst);
-                best
-            })
-            .collect();
-        span += spans / n.max(1) as f64;
+        let QueryScores {
+            scores,
+            at_truth,
+            offset_span,
+        } = score_query(model, grid, tiles, &img, heading, truth, &offsets);
+        span += offset_span;
         let ti = grid.index(truth.tile).expect("inside");
-        let at_truth = scorer.similarity(
-            &scorer.tile(&tiles[ti * dim..(ti + 1) * dim]),
-            c.pose.encode(
-                heading as f32,
-                truth.offset.dx as f32,
-                truth.offset.dy as f32,
-            ),
-        );
         let top = scores.iter().copied().fold(at_truth, f32::max);
         gap2 += f64::from(top - at_truth).powi(2);
         // Ties count against the query: a model that scores every tile

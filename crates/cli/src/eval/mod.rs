@@ -15,6 +15,8 @@ use rewag_net::Model;
 use rewag_world::{City, CityConfig, Condition, Style};
 use std::path::PathBuf;
 
+mod retrieval;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Experiment {
     /// Grid city ≥ 10 km², 90° FOV, prior 1.3 km off with σ 900 m.
@@ -470,7 +472,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     // Retrieval runs no filter; every other experiment refuses bad filter
     // settings before any database is built.
     if a.experiment == Experiment::Retrieval {
-        return retrieval(&a, &main, ev.tile_stride);
+        return retrieval::run(&a, &main, ev.tile_stride);
     }
     let (sigma, _) = crate::localize::similarity_sigma(ev.similarity_sigma, None);
     ev.filter(sigma, false, 0)?;
@@ -527,81 +529,6 @@ pub fn run(a: EvalArgs) -> Result<()> {
                 &no_pca,
                 false,
             )?;
-        }
-    }
-    Ok(())
-}
-
-/// Recall of each model on every tile of a city (the held-out organic one
-/// unless `--retrieval-seed` and friends say otherwise). Each candidate
-/// tile is scored at the query's true heading and, for pose-aware models,
-/// the best of an N × N grid of in-tile offsets (`--retrieval-offsets`,
-/// 3 by default; see `rewag_train::eval`).
-fn retrieval(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
-    let test = HeldOutCity::new(
-        a.retrieval_seed,
-        a.retrieval_style,
-        a.retrieval_size_km * 1000.0,
-        stride,
-    )?;
-    let grid = &test.grid;
-    let mut models = vec![("pose-aware".to_string(), main.clone())];
-    // The shipped no-pose model when it is there; the others when asked
-    // for (and then they must load).
-    let nopose = model_or_default(&a.nopose_model, "synthetic-small-nopose.safetensors");
-    let nopose = (a.nopose_model.is_some() || nopose.exists()).then_some(nopose);
-    for (name, path) in [
-        ("no pose", nopose),
-        ("heading only", a.heading_model.clone()),
-        ("no Fancy PCA", a.no_pca_model.clone()),
-    ] {
-        if let Some(p) = path {
-            models.push((name.to_string(), load_model(&p)?));
-        }
-    }
-    let top = rewag_train::eval::top_one_percent(grid.len());
-    println!(
-        "{} city seed {}, {} km: {} tiles of 60 m{} (1% = {top} tile{}), {} view{} at {}° FOV; pose-aware tiles at the best of {n}×{n} offsets",
-        format!("{:?}", a.retrieval_style).to_lowercase(),
-        a.retrieval_seed,
-        a.retrieval_size_km,
-        grid.len(),
-        if stride == grid.tile_side() {
-            String::new()
-        } else {
-            format!(" every {stride} m")
-        },
-        if top == 1 { "" } else { "s" },
-        a.queries,
-        if a.queries == 1 { "" } else { "s" },
-        a.retrieval_fov,
-        n = a.retrieval_offsets
-    );
-    println!(
-        "| model | condition | recall@1 | recall@5 | recall@1% | hit rate | recall@1%, true tile centred on a road / not | offset span | tiles beaten |"
-    );
-    println!("|---|---|---|---|---|---|---|---|---|");
-    for (name, model) in &models {
-        let tiles = test.tiles(model);
-        for &condition in &a.retrieval_condition {
-            let r = test.recall(
-                model,
-                &tiles,
-                a.queries,
-                (a.retrieval_fov, condition, usize::from(a.retrieval_offsets)),
-                2024,
-            );
-            println!(
-                "| {name} | {condition} | {:.1}% | {:.1}% | {:.1}% | {:.1}% | {:.1}% / {:.1}% | {:.1e} | {:.1}% |",
-                100.0 * r.r1,
-                100.0 * r.r5,
-                100.0 * r.r1pct,
-                100.0 * r.hit,
-                100.0 * r.r1pct_road_centred,
-                100.0 * r.r1pct_off_road_centred,
-                r.offset_span,
-                100.0 * r.beaten
-            );
         }
     }
     Ok(())

@@ -1,15 +1,33 @@
-//! The paper's figures as PNG rasters: the true and estimated tracks with
-//! the spread over the satellite map, the particle cloud at a step, and
-//! error / particle RMSE against step. Plain pixels and a 3×5 digit font:
-//! no plotting dependency for three kinds of picture.
+//! The figures of a run as PNG rasters, each readable on its own (axis
+//! titles, legends, scale bar, north arrow; text in a real font, see
+//! [`text`]):
+//! - [`map::track`]: the true and estimated tracks with the spread, over
+//!   the satellite map;
+//! - [`map::particles`]: the particle cloud at one frame;
+//! - [`map::similarity`]: one frame's similarity over the search area;
+//! - [`plot::error_plot`]: error and particle RMSE against frame;
+//! - [`retrieval::panel`]: a query view beside its best tiles and its true
+//!   tile.
+//!
+//! Plain pixels: a canvas, lines, discs and filled boxes, alpha-blended.
 
-use image::{Rgb, RgbImage};
+pub mod map;
+pub mod plot;
+pub mod retrieval;
+pub mod text;
+
+pub use map::{particles, similarity, track};
+pub use plot::{error_plot, line_plot, Plot, Series, YScale};
+
+use image::{imageops, Rgb, RgbImage};
 use rewag_geo::Enu;
 
 pub const TRUTH: Rgb<u8> = Rgb([40, 220, 60]);
 pub const ESTIMATE: Rgb<u8> = Rgb([235, 40, 40]);
 pub const SPREAD: Rgb<u8> = Rgb([255, 200, 0]);
 pub const PARTICLE: Rgb<u8> = Rgb([0, 200, 255]);
+pub const WHITE: Rgb<u8> = Rgb([255, 255, 255]);
+pub const BLACK: Rgb<u8> = Rgb([0, 0, 0]);
 
 /// A north-up raster over an ENU rectangle.
 pub struct Canvas {
@@ -19,16 +37,49 @@ pub struct Canvas {
 }
 
 impl Canvas {
-    /// `map` covers `min..max` (west–south to east–north); it is dimmed so
-    /// that the drawing stands out.
-    pub fn over_map(map: &RgbImage, min: Enu, max: Enu) -> Self {
-        let mut image = map.clone();
+    /// The part `view` (west–south, east–north corners) of `map`, which
+    /// covers `bounds`, resampled so that its longer side is `longest`
+    /// pixels and dimmed so that the drawing stands out. `view` is clipped
+    /// to `bounds`.
+    pub fn over_map(map: &RgbImage, bounds: (Enu, Enu), view: (Enu, Enu), longest: u32) -> Self {
+        let (lo, hi) = bounds;
+        let min = Enu::new(view.0.x.max(lo.x), view.0.y.max(lo.y));
+        let max = Enu::new(view.1.x.min(hi.x), view.1.y.min(hi.y));
+        let (mw, mh) = (f64::from(map.width()), f64::from(map.height()));
+        let col = |x: f64| ((x - lo.x) / (hi.x - lo.x) * mw).clamp(0.0, mw);
+        let row = |y: f64| ((hi.y - y) / (hi.y - lo.y) * mh).clamp(0.0, mh);
+        // The crop's size is rounded from the view's, not from its snapped
+        // edges, so that a square view gives a square figure.
+        let cw = (col(max.x) - col(min.x)).round().clamp(1.0, mw);
+        let ch = (row(min.y) - row(max.y)).round().clamp(1.0, mh);
+        let x0 = col(min.x).floor().min(mw - cw);
+        let y0 = row(max.y).floor().min(mh - ch);
+        let (x1, y1) = (x0 + cw, y0 + ch);
+        let (cw, ch) = (cw as u32, ch as u32);
+        let crop = imageops::crop_imm(map, x0 as u32, y0 as u32, cw, ch).to_image();
+        let s = f64::from(longest) / f64::from(cw.max(ch));
+        let (w, h) = (
+            ((f64::from(cw) * s).round() as u32).max(1),
+            ((f64::from(ch) * s).round() as u32).max(1),
+        );
+        let image = imageops::resize(&crop, w, h, imageops::FilterType::Triangle);
+        // Softened, dimmed and cut to 32 levels a channel: the drawing
+        // stands out, and the PNG stays a few hundred kilobytes (the
+        // texture of a satellite map does not compress).
+        let mut image = imageops::blur(&image, 1.4);
         for p in image.pixels_mut() {
             for c in &mut p.0 {
-                *c = (f32::from(*c) * 0.6) as u8;
+                *c = ((f32::from(*c) * 0.6) as u8 & !7) | 4;
             }
         }
-        Self { image, min, max }
+        // The pixel rectangle taken, back in metres.
+        let x = |c: f64| lo.x + c / mw * (hi.x - lo.x);
+        let y = |r: f64| hi.y - r / mh * (hi.y - lo.y);
+        Self {
+            image,
+            min: Enu::new(x(x0), y(y1)),
+            max: Enu::new(x(x1), y(y0)),
+        }
     }
 
     pub fn pixel(&self, p: Enu) -> (f64, f64) {
@@ -42,19 +93,24 @@ impl Canvas {
         )
     }
 
-    fn metres_per_pixel(&self) -> f64 {
+    pub fn metres_per_pixel(&self) -> f64 {
         (self.max.x - self.min.x) / f64::from(self.image.width())
     }
 
     pub fn dot(&mut self, p: Enu, radius: f64, colour: Rgb<u8>) {
         let (x, y) = self.pixel(p);
-        disc(&mut self.image, x, y, radius, colour);
+        disc(&mut self.image, (x, y), radius + 1.5, BLACK, 1.0);
+        disc(&mut self.image, (x, y), radius, colour, 1.0);
     }
 
+    /// A line through `points`, outlined in black so it reads on any map.
     pub fn polyline(&mut self, points: &[Enu], colour: Rgb<u8>) {
-        for w in points.windows(2) {
-            let (a, b) = (self.pixel(w[0]), self.pixel(w[1]));
-            line(&mut self.image, a, b, 1.5, colour);
+        let px: Vec<(f64, f64)> = points.iter().map(|&p| self.pixel(p)).collect();
+        for w in px.windows(2) {
+            line(&mut self.image, w[0], w[1], 2.5, BLACK, 0.6);
+        }
+        for w in px.windows(2) {
+            line(&mut self.image, w[0], w[1], 1.5, colour, 1.0);
         }
     }
 
@@ -62,242 +118,152 @@ impl Canvas {
     pub fn circle(&mut self, centre: Enu, radius: f64, colour: Rgb<u8>) {
         let (x, y) = self.pixel(centre);
         let r = radius / self.metres_per_pixel();
-        let n = (r * 0.8).clamp(16.0, 720.0) as usize;
-        let at = |k: usize| {
-            let a = k as f64 / n as f64 * std::f64::consts::TAU;
-            (x + r * a.cos(), y + r * a.sin())
-        };
-        for k in 0..n {
-            line(&mut self.image, at(k), at(k + 1), 0.8, colour);
+        ring(&mut self.image, (x, y), r, 0.8, colour);
+    }
+}
+
+/// A figure as PNG bytes, compressed hard (a map figure halves against the
+/// default level; figures are written once and read many times).
+pub fn png(img: &RgbImage) -> Result<Vec<u8>, image::ImageError> {
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    let mut out = Vec::new();
+    img.write_with_encoder(PngEncoder::new_with_quality(
+        &mut out,
+        CompressionType::Best,
+        FilterType::Adaptive,
+    ))?;
+    Ok(out)
+}
+
+/// Blends `c` into the pixel at (x, y) with opacity `alpha` (0…1); outside
+/// the image, nothing.
+fn blend(img: &mut RgbImage, x: i64, y: i64, c: Rgb<u8>, alpha: f32) {
+    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
+        let p = img.get_pixel_mut(x as u32, y as u32);
+        let a = alpha.clamp(0.0, 1.0);
+        for (v, &t) in p.0.iter_mut().zip(&c.0) {
+            *v = (f32::from(*v) * (1.0 - a) + f32::from(t) * a).round() as u8;
         }
     }
 }
 
-fn put(img: &mut RgbImage, x: i64, y: i64, c: Rgb<u8>) {
-    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
-        img.put_pixel(x as u32, y as u32, c);
-    }
-}
-
-fn disc(img: &mut RgbImage, x: f64, y: f64, r: f64, c: Rgb<u8>) {
+fn disc(img: &mut RgbImage, (x, y): (f64, f64), r: f64, c: Rgb<u8>, alpha: f32) {
     let ri = r.ceil() as i64;
     for dy in -ri..=ri {
         for dx in -ri..=ri {
             if ((dx * dx + dy * dy) as f64) <= r * r + 0.25 {
-                put(img, x as i64 + dx, y as i64 + dy, c);
+                blend(img, x as i64 + dx, y as i64 + dy, c, alpha);
             }
         }
     }
 }
 
-fn line(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), half_width: f64, c: Rgb<u8>) {
+/// A filled axis-aligned box from its top-left corner and size.
+fn fill_rect(img: &mut RgbImage, (x, y): (f64, f64), (w, h): (f64, f64), c: Rgb<u8>, alpha: f32) {
+    for py in y.round() as i64..(y + h).round() as i64 {
+        for px in x.round() as i64..(x + w).round() as i64 {
+            blend(img, px, py, c, alpha);
+        }
+    }
+}
+
+fn line(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), half_width: f64, c: Rgb<u8>, alpha: f32) {
     let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
     if !len.is_finite() {
         return;
     }
-    let n = (len.ceil() as usize).clamp(1, 100_000);
-    for k in 0..=n {
-        let t = k as f64 / n as f64;
-        disc(
-            img,
-            a.0 + (b.0 - a.0) * t,
-            a.1 + (b.1 - a.1) * t,
-            half_width,
-            c,
-        );
+    // Each pixel once, so that a translucent line is evenly translucent.
+    let (x0, x1) = (
+        a.0.min(b.0) - half_width - 1.0,
+        a.0.max(b.0) + half_width + 1.0,
+    );
+    let (y0, y1) = (
+        a.1.min(b.1) - half_width - 1.0,
+        a.1.max(b.1) + half_width + 1.0,
+    );
+    let (w, h) = (f64::from(img.width()), f64::from(img.height()));
+    if x1 < 0.0 || y1 < 0.0 || x0 > w || y0 > h {
+        return;
     }
-}
-
-/// The paper's track figure: truth (green), estimate (red) and the spread
-/// as circles (yellow) every `every` steps.
-pub fn track(
-    map: &RgbImage,
-    bounds: (Enu, Enu),
-    truth: &[Enu],
-    estimates: &[Enu],
-    spreads: &[f64],
-    every: usize,
-) -> RgbImage {
-    let mut c = Canvas::over_map(map, bounds.0, bounds.1);
-    for (k, (&e, &s)) in estimates.iter().zip(spreads).enumerate() {
-        if k % every.max(1) == 0 || k + 1 == estimates.len() {
-            c.circle(e, s, SPREAD);
-        }
-    }
-    c.polyline(truth, TRUTH);
-    c.polyline(estimates, ESTIMATE);
-    if let Some(&t) = truth.last() {
-        c.dot(t, 4.0, TRUTH);
-    }
-    if let Some(&e) = estimates.last() {
-        c.dot(e, 4.0, ESTIMATE);
-    }
-    c.image
-}
-
-/// The particle cloud (cyan) with the truth (green) and estimate (red).
-pub fn particles(
-    map: &RgbImage,
-    bounds: (Enu, Enu),
-    positions: impl Iterator<Item = Enu>,
-    truth: Option<Enu>,
-    estimate: Enu,
-) -> RgbImage {
-    let mut c = Canvas::over_map(map, bounds.0, bounds.1);
-    for p in positions {
-        let (x, y) = c.pixel(p);
-        put(&mut c.image, x as i64, y as i64, PARTICLE);
-    }
-    if let Some(t) = truth {
-        c.dot(t, 4.0, TRUTH);
-    }
-    c.dot(estimate, 3.0, ESTIMATE);
-    c.image
-}
-
-const DIGITS: [[u8; 5]; 10] = [
-    [0b111, 0b101, 0b101, 0b101, 0b111],
-    [0b010, 0b110, 0b010, 0b010, 0b111],
-    [0b111, 0b001, 0b111, 0b100, 0b111],
-    [0b111, 0b001, 0b111, 0b001, 0b111],
-    [0b101, 0b101, 0b111, 0b001, 0b001],
-    [0b111, 0b100, 0b111, 0b001, 0b111],
-    [0b111, 0b100, 0b111, 0b101, 0b111],
-    [0b111, 0b001, 0b010, 0b010, 0b010],
-    [0b111, 0b101, 0b111, 0b101, 0b111],
-    [0b111, 0b101, 0b111, 0b001, 0b111],
-];
-
-/// Writes a non-negative integer with its right edge at `x`.
-fn number(img: &mut RgbImage, value: u64, x: i64, y: i64, c: Rgb<u8>) {
-    let text = value.to_string();
-    let scale = 2;
-    let w = text.len() as i64 * 4 * scale;
-    for (k, ch) in text.bytes().enumerate() {
-        let d = DIGITS[(ch - b'0') as usize];
-        for (row, bits) in d.iter().enumerate() {
-            for col in 0..3 {
-                if bits & (0b100 >> col) != 0 {
-                    for sy in 0..scale {
-                        for sx in 0..scale {
-                            put(
-                                img,
-                                x - w + (k as i64 * 4 + col) * scale + sx,
-                                y + row as i64 * scale + sy,
-                                c,
-                            );
-                        }
-                    }
-                }
+    let d = (b.0 - a.0, b.1 - a.1);
+    let l2 = (d.0 * d.0 + d.1 * d.1).max(1e-12);
+    for py in y0.max(0.0) as i64..=y1.min(h) as i64 {
+        for px in x0.max(0.0) as i64..=x1.min(w) as i64 {
+            let (qx, qy) = (px as f64 - a.0, py as f64 - a.1);
+            let t = ((qx * d.0 + qy * d.1) / l2).clamp(0.0, 1.0);
+            let (ex, ey) = (qx - t * d.0, qy - t * d.1);
+            if ex * ex + ey * ey <= half_width * half_width + 0.25 {
+                blend(img, px, py, c, alpha);
             }
         }
     }
 }
 
-fn nice_step(range: f64) -> f64 {
-    let raw = range / 5.0;
-    let p = 10f64.powf(raw.log10().floor());
-    [1.0, 2.0, 5.0, 10.0]
-        .into_iter()
-        .map(|m| m * p)
-        .find(|s| *s >= raw)
-        .unwrap_or(10.0 * p)
+/// The outline of a square of half-side `h` pixels around (x, y).
+fn square(img: &mut RgbImage, (x, y): (f64, f64), h: f64, c: Rgb<u8>) {
+    let corners = [
+        (x - h, y - h),
+        (x + h, y - h),
+        (x + h, y + h),
+        (x - h, y + h),
+    ];
+    for k in 0..4 {
+        line(img, corners[k], corners[(k + 1) % 4], 1.5, c, 1.0);
+    }
 }
 
-/// Error (red) and particle RMSE (cyan) in metres against step, with the
-/// tile side as a grey line; axes labelled with step and metre ticks.
-pub fn error_plot(error: &[f64], rmse: &[f64], tile_side: f64) -> RgbImage {
-    let pts = |v: &[f64]| -> Vec<(f64, f64)> {
-        v.iter().enumerate().map(|(i, &y)| (i as f64, y)).collect()
+/// A circle of `r` pixels around (x, y).
+fn ring(img: &mut RgbImage, (x, y): (f64, f64), r: f64, half_width: f64, c: Rgb<u8>) {
+    let n = (r * 0.8).clamp(16.0, 720.0) as usize;
+    let at = |k: usize| {
+        let a = k as f64 / n as f64 * std::f64::consts::TAU;
+        (x + r * a.cos(), y + r * a.sin())
     };
-    line_plot(
-        &[(pts(rmse), PARTICLE), (pts(error), ESTIMATE)],
-        Some(tile_side),
-        tile_side * 1.5,
-    )
+    for k in 0..n {
+        line(img, at(k), at(k + 1), half_width, c, 1.0);
+    }
 }
 
-/// One line of a plot: its (x, y) points and colour.
-pub type Series = (Vec<(f64, f64)>, Rgb<u8>);
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-/// Lines of (x, y) points on one pair of axes starting at 0, ticks
-/// labelled; `reference` draws a grey horizontal line, and the y axis
-/// reaches at least `y_min_top`.
-pub fn line_plot(series: &[Series], reference: Option<f64>, y_min_top: f64) -> RgbImage {
-    let (w, h) = (800u32, 400u32);
-    let (left, right, top, bottom) = (60i64, 20i64, 20i64, 40i64);
-    let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
-    let finite = |p: &&(f64, f64)| p.0.is_finite() && p.1.is_finite();
-    let all = || series.iter().flat_map(|(s, _)| s.iter()).filter(finite);
-    let xmax = all().map(|p| p.0).fold(1.0, f64::max);
-    let ymax = all().map(|p| p.1).fold(y_min_top, f64::max);
-    let pw = f64::from(w) - (left + right) as f64;
-    let ph = f64::from(h) - (top + bottom) as f64;
-    let px = |x: f64| left as f64 + x / xmax * pw;
-    let py = |y: f64| top as f64 + (1.0 - y / ymax) * ph;
-    let grey = Rgb([215, 215, 215]);
-    let black = Rgb([0, 0, 0]);
-    let ys = nice_step(ymax);
-    let mut v = 0.0;
-    while v <= ymax {
-        line(&mut img, (px(0.0), py(v)), (px(xmax), py(v)), 0.4, grey);
-        number(&mut img, v as u64, left - 6, py(v) as i64 - 5, black);
-        v += ys;
-    }
-    let xs = nice_step(xmax).max(1.0);
-    let mut x = 0.0;
-    while x <= xmax {
-        line(
-            &mut img,
-            (px(x), py(0.0)),
-            (px(x), py(0.0) + 5.0),
-            0.4,
-            black,
+    #[test]
+    fn a_view_of_the_map_keeps_its_metres_per_pixel_and_corners() {
+        // A 300 × 300 px map of 3 km: 10 m per pixel; the view's middle
+        // kilometre at 600 px is 1.667 m per pixel.
+        let map = RgbImage::from_pixel(300, 300, Rgb([100, 100, 100]));
+        let bounds = (Enu::new(0.0, 0.0), Enu::new(3000.0, 3000.0));
+        let c = Canvas::over_map(
+            &map,
+            bounds,
+            (Enu::new(1000.0, 1000.0), Enu::new(2000.0, 2000.0)),
+            600,
         );
-        number(
-            &mut img,
-            x as u64,
-            px(x) as i64 + 8,
-            py(0.0) as i64 + 10,
-            black,
+        assert_eq!(c.image.dimensions(), (600, 600));
+        assert!((c.metres_per_pixel() - 1000.0 / 600.0).abs() < 1e-9);
+        let (x, y) = c.pixel(Enu::new(1000.0, 2000.0));
+        assert!(x.abs() < 1e-9 && y.abs() < 1e-9, "{x} {y}");
+        let (x, y) = c.pixel(Enu::new(1500.0, 1250.0));
+        assert!((x - 300.0).abs() < 1e-9 && (y - 450.0).abs() < 1e-9);
+        // Dimmed to 60% (and cut to 32 levels).
+        assert_eq!(c.image.get_pixel(10, 10).0, [60, 60, 60]);
+        // A view reaching past the map is clipped to it.
+        let c = Canvas::over_map(
+            &map,
+            bounds,
+            (Enu::new(-500.0, 2500.0), Enu::new(500.0, 3500.0)),
+            100,
         );
-        x += xs;
+        assert_eq!(c.image.dimensions(), (100, 100));
+        assert!((c.metres_per_pixel() - 5.0).abs() < 1e-9);
     }
-    line(
-        &mut img,
-        (px(0.0), py(0.0)),
-        (px(xmax), py(0.0)),
-        0.6,
-        black,
-    );
-    line(
-        &mut img,
-        (px(0.0), py(0.0)),
-        (px(0.0), py(ymax)),
-        0.6,
-        black,
-    );
-    if let Some(r) = reference {
-        line(
-            &mut img,
-            (px(0.0), py(r)),
-            (px(xmax), py(r)),
-            0.6,
-            Rgb([140, 140, 140]),
-        );
+
+    #[test]
+    fn translucent_lines_blend_each_pixel_once() {
+        let mut img = RgbImage::from_pixel(20, 20, Rgb([0, 0, 0]));
+        line(&mut img, (2.0, 10.0), (18.0, 10.0), 2.0, WHITE, 0.5);
+        assert_eq!(img.get_pixel(10, 10).0, [128, 128, 128]);
+        assert_eq!(img.get_pixel(10, 2).0, [0, 0, 0]);
     }
-    for (points, colour) in series {
-        for w in points.windows(2) {
-            if finite(&&w[0]) && finite(&&w[1]) {
-                line(
-                    &mut img,
-                    (px(w[0].0), py(w[0].1)),
-                    (px(w[1].0), py(w[1].1)),
-                    1.0,
-                    *colour,
-                );
-            }
-        }
-    }
-    img
 }
