@@ -17,6 +17,10 @@ printf '%s' "$(head -c 3000 /dev/urandom | base64 -w0 | head -c 3000)" |
 printf 'timestamp,image,lat,lon,heading,odom_east,odom_north\n' > "$T/empty.csv"
 printf 'timestamp,image,lat,lon,heading,odom_east,odom_north\n0,missing.png,41.87,-87.62,0,0,0\n' > "$T/missing.csv"
 touch "$T/a-file"
+# A sequence recorded at 0° N 0° E (images present), far from city 7.
+for k in 0 1; do cp docs/view90.png "$T/$k.png"; done
+printf 'timestamp,image,lat,lon,heading,odom_east,odom_north\n0,0.png,0,0,0,0,0\n1,1.png,0.0001,0,0,0,11\n' > "$T/elsewhere.csv"
+TIFF=../shared/data/geotiff/cogeo.tif
 L="localize --model $M --db $T/c7.db"
 probes=(
   "$L --city 8 --size-km 0.6 --prior-offset 0,0 --sigma 100 --out $T/o"
@@ -32,6 +36,7 @@ probes=(
   "$L --sequence $T/missing.csv --frames 10 --uniform --out $T/o"
   "$L --sequence $T/empty.csv --uniform --out $T/o"
   "$L --sequence $T/missing.csv --uniform --out $T/o"
+  "$L --sequence $T/elsewhere.csv --uniform --out $T/o"
   "$L --city 7 --size-km 0.6 --uniform --particles 10000000000 --out $T/o"
   "$L --city 7 --size-km 0.6 --uniform --out $T/a-file"
   "localize --model $M --db $T/short.db --city 7 --size-km 0.6 --uniform --out $T/o"
@@ -39,6 +44,7 @@ probes=(
   "build-db --model $M --city 7 --tile-px 0 --out $T/x.db"
   "build-db --model $M --city 7 --batch 0 --out $T/x.db"
   "build-db --model $M --city 7 --out $T"
+  "build-db --model $M --geotiff $TIFF --origin 10,10 --extent 300,300 --out $T/g.db"
   "demo --frames 0"
   "demo --model $T/a-file"
   "calibrate --model $M --fov 0"

@@ -1,7 +1,7 @@
 //! `rewag build-db`: tile descriptors of a search area for one model.
 
 use crate::source::SourceArgs;
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use burn::tensor::Device;
 use clap::Args;
 use rewag_db::{build, BuildOptions, Database, Progress};
@@ -83,6 +83,29 @@ pub fn build_db(
     .with_context(|| format!("building {}", out.display()))
 }
 
+/// Refuses a source that covers no tile of the area (every tile would be
+/// blank, and blank tiles give identical descriptors that match nothing);
+/// warns with the counts when some tiles are blank or partly so.
+fn check_coverage(c: &rewag_data::sources::Coverage, source: &str) -> Result<()> {
+    let known = c.full + c.partial + c.none;
+    if known > 0 && c.full + c.partial == 0 {
+        bail!(
+            "{source} covers none of the {known} tiles of the area: check the area \
+             (--origin with --extent, or --bbox) against the raster's extent"
+        );
+    }
+    if c.partial + c.none > 0 {
+        eprintln!(
+            "warning: {} of {known} tiles lie outside the imagery ({} partly, {} wholly): \
+             their descriptors describe black, and a vehicle there cannot be matched",
+            c.partial + c.none,
+            c.partial,
+            c.none
+        );
+    }
+    Ok(())
+}
+
 pub fn run(a: BuildDbArgs) -> Result<()> {
     crate::args::writable_file(&a.out)?;
     let model = load_model(&a.model)?;
@@ -96,6 +119,10 @@ pub fn run(a: BuildDbArgs) -> Result<()> {
         grid.tile_side(),
         source.describe()
     );
+    check_coverage(
+        &rewag_data::sources::coverage(source.as_ref(), &grid),
+        &source.describe(),
+    )?;
     let db = build_db(&a.out, &model, source.as_mut(), grid, a.tile_px, a.batch)?;
     println!(
         "wrote {}: {} tiles × {} floats, model {}",

@@ -327,6 +327,36 @@ fn kitti_frames(dir: &Path, grid: &TileGrid) -> Result<Vec<(PathBuf, FrameInput)
         .collect())
 }
 
+/// Refuses frames whose recorded positions all lie outside the database's
+/// area (a database of another place localizes nothing and would not say
+/// so); warns with the count when some do.
+fn check_overlap(positions: impl Iterator<Item = Enu>, grid: &TileGrid, db: &Path) -> Result<()> {
+    let (mut inside, mut outside) = (0usize, 0usize);
+    for p in positions {
+        if grid.locate(p).is_some() {
+            inside += 1;
+        } else {
+            outside += 1;
+        }
+    }
+    if inside == 0 && outside > 0 {
+        bail!(
+            "none of the {outside} frames' recorded positions lies in the area of {}: \
+             the database covers another place",
+            db.display()
+        );
+    }
+    if outside > 0 {
+        eprintln!(
+            "warning: {outside} of {} frames' recorded positions lie outside the area of {}: \
+             the vehicle cannot be localized there",
+            inside + outside,
+            db.display()
+        );
+    }
+    Ok(())
+}
+
 /// A map of the database area for the figures: the city's overview, or
 /// nothing (a plain background) for other sources.
 pub fn city_map(city: &City, grid: &TileGrid, px: u32) -> RgbImage {
@@ -518,6 +548,7 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
                 "give the frames: --city SEED (synthetic drive), --sequence CSV or --kitti DIR"
             ),
         };
+        check_overlap(frames.iter().filter_map(|f| f.1.truth), &grid, &a.db)?;
         let prior = a
             .prior
             .initialization(&grid, frames.first().and_then(|f| f.1.truth))?;

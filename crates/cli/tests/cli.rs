@@ -191,6 +191,16 @@ fn eval_retrieval_says_which_grid_it_measured_on() {
             assert_eq!(rates.len(), 7, "{row}");
             assert!(rates.iter().all(|r| (0.0..=100.0).contains(r)), "{row}");
         }
+        // The figures of the first query: the panel (query at 360 × 180
+        // beside six tiles of 180 px) and the heat map over the square city.
+        assert!(text.contains("figures:"), "{text}");
+        for (f, size) in [
+            ("retrieval.png", (1608, 284)),
+            ("similarity.png", (800, 800)),
+        ] {
+            let img = image::open(out.path().join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+            assert_eq!((img.width(), img.height()), size, "{f}");
+        }
     }
 }
 
@@ -460,6 +470,36 @@ fn frames_from_another_city_and_a_prior_outside_the_database_are_refused() {
     // Right city, prior inside: it runs.
     let r = localize(&[&same[..], &["--prior-offset", "50,0", "--sigma", "100"]].concat());
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    // A real sequence recorded somewhere else (0° N, 0° E) is refused
+    // before the first frame.
+    let seq = tmp.path().join("seq");
+    std::fs::create_dir_all(&seq).unwrap();
+    for k in 0..2 {
+        image::RgbImage::from_pixel(64, 32, image::Rgb([90, 90, 90]))
+            .save(seq.join(format!("{k}.png")))
+            .unwrap();
+    }
+    let csv = seq.join("frames.csv");
+    std::fs::write(
+        &csv,
+        "timestamp,image,lat,lon,heading,odom_east,odom_north\n0,0.png,0.0,0.0,0,0,0\n1,1.png,0.0001,0.0,0,0,11\n",
+    )
+    .unwrap();
+    let r = rewag(&[
+        "localize",
+        "--model",
+        model,
+        "--db",
+        db.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--sequence",
+        csv.to_str().unwrap(),
+        "--uniform",
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success(), "{err}");
+    assert!(err.contains("none of the 2 frames"), "{err}");
 }
 
 /// Output paths that cannot be written and particle counts beyond memory
@@ -520,4 +560,35 @@ fn unwritable_outputs_and_too_many_particles_are_refused_first() {
             "{err}"
         );
     }
+}
+
+/// A GeoTIFF that misses the area would give identical blank descriptors
+/// that match nothing: `build-db` refuses it before any tile, and writes
+/// nothing (#22).
+#[test]
+fn a_geotiff_that_misses_the_area_is_refused() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let tiff = root.join("../shared/data/geotiff/cogeo.tif");
+    assert!(tiff.exists(), "missing shared data {}", tiff.display());
+    let model = root.join("models/synthetic-small.safetensors");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("db.safetensors");
+    let r = rewag(&[
+        "build-db",
+        "--model",
+        model.to_str().unwrap(),
+        "--geotiff",
+        tiff.to_str().unwrap(),
+        "--origin",
+        "10,10",
+        "--extent",
+        "300,300",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success(), "{err}");
+    assert!(err.contains("covers none of the 25 tiles"), "{err}");
+    assert!(!err.contains("tiles/s"), "tiles were computed: {err}");
+    assert!(!out.exists());
 }

@@ -22,6 +22,54 @@ pub trait SatelliteSource {
     fn describe(&self) -> String;
     /// The tile as a `px × px` north-up image.
     fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError>;
+    /// The share (0…1) of the tile the imagery covers, measured on a 5 × 5
+    /// grid of points; `None` where the source cannot tell (it then serves
+    /// every tile or fails on it).
+    fn coverage(&self, _grid: &TileGrid, _tile: TileId) -> Option<f64> {
+        None
+    }
+}
+
+/// How much of a grid a source covers, tile by tile.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Coverage {
+    pub full: usize,
+    pub partial: usize,
+    pub none: usize,
+    /// Tiles the source cannot tell about.
+    pub unknown: usize,
+}
+
+/// Counts the tiles of `grid` that `source` covers fully, partly or not
+/// at all: a raster that misses the area gives blank tiles, and blank
+/// tiles give identical descriptors that match nothing.
+pub fn coverage(source: &dyn SatelliteSource, grid: &TileGrid) -> Coverage {
+    let mut c = Coverage::default();
+    for t in grid.tiles() {
+        match source.coverage(grid, t) {
+            None => c.unknown += 1,
+            Some(f) if f >= 1.0 => c.full += 1,
+            Some(f) if f > 0.0 => c.partial += 1,
+            Some(_) => c.none += 1,
+        }
+    }
+    c
+}
+
+/// The share of `n × n` points over the tile (cell centres) for which
+/// `inside` holds.
+fn share_inside(grid: &TileGrid, tile: TileId, n: usize, inside: impl Fn(LatLon) -> bool) -> f64 {
+    let c = grid.centre(tile);
+    let side = grid.tile_side();
+    let mut hits = 0;
+    for i in 0..n {
+        for j in 0..n {
+            let dx = ((i as f64 + 0.5) / n as f64 - 0.5) * side;
+            let dy = ((j as f64 + 0.5) / n as f64 - 0.5) * side;
+            hits += usize::from(inside(grid.frame().to_latlon(Enu::new(c.x + dx, c.y + dy))));
+        }
+    }
+    hits as f64 / (n * n) as f64
 }
 
 /// Fills a tile image by sampling a function of latitude/longitude; `None`
@@ -263,14 +311,29 @@ impl SatelliteSource for GeoTiffSource {
     fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError> {
         let t = &self.tiff;
         render(grid, tile, px, |p| {
-            let (x, y) = t.crs.forward(p);
-            let (col, row) = t.pixel_of(x, y);
-            let inside = col >= -0.5
-                && row >= -0.5
-                && col < t.width as f64 - 0.5
-                && row < t.height as f64 - 0.5;
-            Ok(inside.then(|| t.sample(col, row)))
+            let (col, row) = self.pixel(p);
+            Ok(self.inside(col, row).then(|| t.sample(col, row)))
         })
+    }
+
+    fn coverage(&self, grid: &TileGrid, tile: TileId) -> Option<f64> {
+        Some(share_inside(grid, tile, 5, |p| {
+            let (col, row) = self.pixel(p);
+            self.inside(col, row)
+        }))
+    }
+}
+
+impl GeoTiffSource {
+    /// The raster's fractional pixel at a point.
+    fn pixel(&self, p: LatLon) -> (f64, f64) {
+        let (x, y) = self.tiff.crs.forward(p);
+        self.tiff.pixel_of(x, y)
+    }
+
+    fn inside(&self, col: f64, row: f64) -> bool {
+        let t = &self.tiff;
+        col >= -0.5 && row >= -0.5 && col < t.width as f64 - 0.5 && row < t.height as f64 - 0.5
     }
 }
 

@@ -116,3 +116,40 @@ fn a_damaged_tiff_is_a_clear_error() {
     std::fs::write(&p, b"II*\0garbage").unwrap();
     assert!(GeoTiff::open(&p).is_err());
 }
+
+/// How much of a grid the raster covers (#22): a grid inside it is covered
+/// tile by tile, one around its corner partly, one far away not at all.
+#[test]
+fn coverage_counts_the_tiles_inside_the_raster() {
+    use rewag_data::sources::{coverage, GeoTiffSource};
+    use rewag_geo::{Enu, LocalFrame, SearchArea, TileGrid};
+    let tiff = GeoTiff::open(&shared("cogeo.tif")).unwrap();
+    let ((x0, y0), (x1, y1)) = tiff.corners();
+    let centre = tiff.crs.inverse((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let corner = tiff.crs.inverse(x0, y0);
+    let source = GeoTiffSource { tiff };
+    let grid = |origin: rewag_geo::LatLon| {
+        let frame = LocalFrame::new(origin);
+        let area = SearchArea::in_frame(frame, Enu::new(-150.0, -150.0), 300.0, 300.0).unwrap();
+        TileGrid::new(area, 60.0).unwrap()
+    };
+    let inside = coverage(&source, &grid(centre));
+    assert_eq!(
+        (inside.full, inside.partial, inside.none),
+        (25, 0, 0),
+        "{inside:?}"
+    );
+    // Around the top-left corner, the raster holds the south-east quarter.
+    let at_corner = coverage(&source, &grid(corner));
+    assert_eq!(at_corner.full + at_corner.partial + at_corner.none, 25);
+    assert!(at_corner.full >= 4 && at_corner.none >= 9, "{at_corner:?}");
+    assert!(at_corner.partial > 0, "{at_corner:?}");
+    let far = coverage(
+        &source,
+        &grid(rewag_geo::LatLon {
+            lat: 10.0,
+            lon: 10.0,
+        }),
+    );
+    assert_eq!((far.full, far.partial, far.none), (0, 0, 25), "{far:?}");
+}

@@ -52,6 +52,11 @@ pub enum DbError {
          (it was for {found}); remove the folder or build that database"
     )]
     OtherPartial { path: String, found: String },
+    #[error(
+        "{path}: another `build-db` is writing this database now (it holds {lock}); \
+         wait for it, or stop it first"
+    )]
+    Busy { path: String, lock: String },
     #[error("tile {index} (col {col}, row {row}): {source}")]
     Source {
         index: usize,
@@ -311,19 +316,39 @@ pub fn build(
             &serde_json::to_vec_pretty(&pm).expect("meta serializes"),
         )?;
     }
+    // One build at a time per output: a second one would race this one's
+    // batches and its final rename. The lock goes with the process.
+    let lock_path = partial.join("lock");
+    let lock = std::fs::File::create(&lock_path).map_err(io(&lock_path))?;
+    match lock.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            return Err(DbError::Busy {
+                path: path.display().to_string(),
+                lock: lock_path.display().to_string(),
+            })
+        }
+        Err(std::fs::TryLockError::Error(e)) => return Err(io(&lock_path)(e)),
+    }
     let total = grid.len();
     let chunks = total.div_ceil(batch);
     let chunk_path = |k: usize| partial.join(format!("batch-{k:07}.f32"));
+    let sum_path = |k: usize| partial.join(format!("batch-{k:07}.fnv"));
     let rows_of = |k: usize| batch.min(total - k * batch);
-    // A finished batch is trusted only if it is whole and sound; a damaged
-    // one is computed again.
+    // A finished batch is trusted only if it is whole, matches the checksum
+    // written beside it (which also names its place: a batch moved to
+    // another's name fails) and is sound; anything else is computed again.
     let sound = |k: usize| -> Result<bool, DbError> {
-        let file = chunk_path(k);
-        if !file.exists() {
+        let (file, sum) = (chunk_path(k), sum_path(k));
+        if !file.exists() || !sum.exists() {
             return Ok(false);
         }
         let bytes = std::fs::read(&file).map_err(io(&file))?;
         if bytes.len() != 4 * rows_of(k) * meta.dim {
+            return Ok(false);
+        }
+        let recorded = std::fs::read_to_string(&sum).map_err(io(&sum))?;
+        if recorded.trim() != batch_checksum(k, &bytes) {
             return Ok(false);
         }
         let values: Vec<f32> = bytes
@@ -373,6 +398,7 @@ pub fn build(
         }
         let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
         write_atomic(&file, &bytes)?;
+        write_atomic(&sum_path(k), batch_checksum(k, &bytes).as_bytes())?;
         done += range.len();
         progress(Progress {
             done,
@@ -382,7 +408,18 @@ pub fn build(
     }
     let db = assemble(path, &meta, &partial, chunks, chunk_path)?;
     std::fs::remove_dir_all(&partial).map_err(io(&partial))?;
+    drop(lock);
     Ok(db)
+}
+
+/// FNV-1a (64 bits, as 16 hex digits) over a batch's index and bytes.
+fn batch_checksum(k: usize, bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in (k as u64).to_le_bytes().iter().chain(bytes) {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
 }
 
 /// Writes the database from its batches, opens (and so checks) it, and only

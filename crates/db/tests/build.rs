@@ -253,9 +253,48 @@ fn damaged_files_are_errors() {
     assert_eq!(resumed, 0, "the damaged batches were trusted");
     assert!(std::fs::read(&whole).unwrap() == std::fs::read(&cut).unwrap());
 
+    // Two sound batches swapped (each whole, of the right size, with unit
+    // descriptors): their checksums name their places, so both are redone.
+    std::fs::remove_file(&cut).unwrap();
+    let mut failing = CityTiles::cut_after(&city, 40);
+    assert!(build(&cut, &model, &mut failing, grid, OPTIONS, |_| {}).is_err());
+    let (a, b) = (
+        std::fs::read(&first).unwrap(),
+        std::fs::read(&second).unwrap(),
+    );
+    std::fs::write(&first, b).unwrap();
+    std::fs::write(&second, a).unwrap();
+    let (resumed, _) = finish(&cut, &model, &city, grid);
+    assert_eq!(resumed, 0, "swapped batches were trusted");
+    assert!(std::fs::read(&whole).unwrap() == std::fs::read(&cut).unwrap());
+
     // A model file is not a database.
     let m = dir.path().join("model.safetensors");
     model.save(&m).unwrap();
     let e = Database::open(&m).err().unwrap();
     assert!(e.to_string().contains("rewag.db"), "{e}");
+}
+
+/// Two builds of one output at once: the second is refused while the first
+/// holds the partial folder's lock, and nothing of the first is touched.
+#[test]
+fn a_second_build_of_the_same_output_is_refused_while_one_runs() {
+    let (city, grid, model) = setup();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db.safetensors");
+    let mut failing = CityTiles::cut_after(&city, 20);
+    assert!(build(&path, &model, &mut failing, grid, OPTIONS, |_| {}).is_err());
+    let lock_path = dir.path().join("db.safetensors.partial/lock");
+    let held = std::fs::File::open(&lock_path).unwrap();
+    held.lock().unwrap();
+    let mut source = CityTiles::whole(&city);
+    match build(&path, &model, &mut source, grid, OPTIONS, |_| {}) {
+        Err(DbError::Busy { lock, .. }) => assert!(lock.ends_with("lock"), "{lock}"),
+        r => panic!("expected Busy, got {:?}", r.err()),
+    }
+    assert_eq!(source.served, 0, "the refused build rendered tiles");
+    assert!(!path.exists());
+    held.unlock().unwrap();
+    let (resumed, _) = finish(&path, &model, &city, grid);
+    assert_eq!(resumed, 16, "the first build's batch was kept");
 }

@@ -85,9 +85,11 @@ impl Backbone {
         total
     }
 
-    /// Spatial reduction factor (2^pools).
+    /// Spatial reduction factor (2^pools; saturating, for a config not yet
+    /// validated).
     pub fn reduction(&self) -> usize {
-        1 << self.layers().iter().filter(|l| **l == Layer::Pool).count()
+        let pools = self.layers().iter().filter(|l| **l == Layer::Pool).count();
+        1usize.checked_shl(pools as u32).unwrap_or(usize::MAX)
     }
 }
 
@@ -260,8 +262,68 @@ impl NetConfig {
         self.heads * self.backbone.channels()
     }
 
-    /// Checks the sizes fit together.
+    /// Learnable parameters of both branches: convolutions and SAFA heads
+    /// (`crate::safa`), as an f64 so that a nonsense config cannot overflow.
+    pub fn parameters(&self) -> f64 {
+        let mut conv = 0.0;
+        let mut cin = 3.0;
+        for l in self.backbone.layers() {
+            if let Layer::Conv(c) = l {
+                let c = c as f64;
+                conv += cin * c * 9.0 + c;
+                cin = c;
+            }
+        }
+        let r = self.backbone.reduction() as f64;
+        let head = |size: [usize; 2], pose: f64| {
+            let p = (size[0] as f64 / r).floor() * (size[1] as f64 / r).floor();
+            let h = (p / 2.0).floor();
+            self.heads as f64 * ((p + pose) * h + h + h * p + p)
+        };
+        2.0 * conv + head(self.sat_size, 0.0) + head(self.ground_size, 4.0)
+    }
+
+    /// The most parameters a model may have: 1 GiB of f32, 2.7 times the
+    /// VGG-16 model at 512 × 512 tiles. A file whose config asks for more
+    /// is refused before anything is allocated.
+    pub const MAX_PARAMETERS: f64 = 268_435_456.0;
+
+    /// Checks the sizes fit together and stay within what a model file can
+    /// sensibly describe (a damaged or hostile config must not allocate
+    /// without bound).
     pub fn validate(&self) -> Result<(), String> {
+        let layers = self.backbone.layers();
+        let pools = layers.iter().filter(|l| **l == Layer::Pool).count();
+        if layers.len() > 64 || pools > 12 {
+            return Err(format!(
+                "{} layers with {pools} pools: at most 64 layers and 12 pools",
+                layers.len()
+            ));
+        }
+        if let Some(c) = layers.iter().find_map(|l| match l {
+            Layer::Conv(c) if *c == 0 || *c > 4096 => Some(*c),
+            _ => None,
+        }) {
+            return Err(format!("a convolution of {c} channels: 1 to 4,096"));
+        }
+        if self.heads > 256 {
+            return Err(format!("{} heads: at most 256", self.heads));
+        }
+        for (what, s) in [
+            ("sat_size", self.sat_size),
+            ("ground_size", self.ground_size),
+        ] {
+            if s.iter().any(|&v| v > 8192) {
+                return Err(format!("{what} {s:?}: at most 8,192 pixels a side"));
+            }
+        }
+        let n = self.parameters();
+        if n > Self::MAX_PARAMETERS {
+            return Err(format!(
+                "{n:.3e} parameters: at most {:.3e}",
+                Self::MAX_PARAMETERS
+            ));
+        }
         let r = self.backbone.reduction();
         for (what, s) in [
             ("sat_size", self.sat_size),

@@ -107,3 +107,42 @@ fn a_measured_similarity_sigma_travels_with_the_model_outside_its_hash() {
         );
     }
 }
+
+/// The parameter count a config states is the one the model holds, and a
+/// file whose config asks for an unbounded model is refused before
+/// anything is allocated (a damaged or hostile file must not exhaust
+/// memory).
+#[test]
+fn configs_beyond_the_bounds_are_refused_before_allocation() {
+    let device = Device::flex();
+    for config in [small(), NetConfig::tiny()] {
+        let model = Model::new(config.clone(), &device, 1).unwrap();
+        let held: usize = model.tensors().tensors.values().map(|(_, v)| v.len()).sum();
+        assert_eq!(config.parameters(), held as f64, "{config:?}");
+    }
+    let mut huge = small();
+    huge.sat_size = [8192, 8192];
+    let e = huge.validate().unwrap_err();
+    assert!(e.contains("parameters"), "{e}");
+    let mut wide = small();
+    wide.backbone = rewag_net::Backbone::Small {
+        layers: vec![rewag_net::Layer::Conv(100_000), rewag_net::Layer::Pool],
+    };
+    assert!(wide.validate().unwrap_err().contains("4,096"));
+    let mut deep = small();
+    deep.backbone = rewag_net::Backbone::Small {
+        layers: vec![rewag_net::Layer::Pool; 70],
+    };
+    assert!(deep.validate().is_err());
+    // In a file: the shipped header with the config edited to 8192² tiles
+    // (no hash, so only the bounds stand in the way).
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.safetensors");
+    let mut t = Model::new(small(), &device, 2).unwrap().tensors();
+    t.metadata
+        .insert("rewag.config".into(), serde_json::to_string(&huge).unwrap());
+    t.metadata.remove("rewag.hash");
+    t.write(&path).unwrap();
+    let e = Model::load(&path, None, &device).err().unwrap().to_string();
+    assert!(e.contains("parameters"), "{e}");
+}
