@@ -97,7 +97,8 @@ fn check_coverage(c: &rewag_data::sources::Coverage, source: &str) -> Result<()>
     if c.partial + c.none > 0 {
         eprintln!(
             "warning: {} of {known} tiles lie outside the imagery ({} partly, {} wholly): \
-             their descriptors describe black, and a vehicle there cannot be matched",
+             those covered less than half are recorded as without imagery, and `localize` \
+             learns nothing from a particle there",
             c.partial + c.none,
             c.partial,
             c.none

@@ -511,6 +511,14 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
     let config = a.filter.config_for(&model)?;
     let db = Database::open(&a.db)?;
     db.check_model(&model)?;
+    if !db.meta().blank.is_empty() {
+        eprintln!(
+            "warning: {} of {} tiles of {} have no imagery: a frame tells nothing about a particle there",
+            db.meta().blank.len(),
+            db.len(),
+            a.db.display()
+        );
+    }
     let grid = *db.grid();
     let city = a.city.build()?;
     let (steps, summary) = if let Some(city) = &city {

@@ -100,7 +100,17 @@ pub struct DbMeta {
     pub model_hash: String,
     /// The satellite source's own description.
     pub source: String,
+    /// Grid indices (ascending) of the tiles the imagery covers less than
+    /// half of (`SatelliteSource::coverage`): their descriptors describe
+    /// blank pixels, so a match there means nothing, and `localize` gives a
+    /// particle in one the likelihood of no information. Absent when every
+    /// tile has imagery (files of fully covered areas are unchanged).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub blank: Vec<u32>,
 }
+
+/// The share of a tile below which it counts as having no imagery.
+pub const BLANK_BELOW: f64 = 0.5;
 
 /// An open, memory-mapped database.
 pub struct Database {
@@ -108,6 +118,8 @@ pub struct Database {
     meta: DbMeta,
     map: Mmap,
     start: usize,
+    /// Per tile, whether it is blank (empty when none is).
+    blank: Vec<bool>,
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DbError + '_ {
@@ -177,11 +189,21 @@ impl Database {
         if !start.is_multiple_of(4) {
             return Err(bad("descriptor data are not 4-byte aligned".into()));
         }
+        let mut blank = Vec::new();
+        if !meta.blank.is_empty() {
+            blank = vec![false; meta.grid.len()];
+            for &i in &meta.blank {
+                *blank
+                    .get_mut(i as usize)
+                    .ok_or_else(|| bad(format!("blank tile {i} is outside the grid")))? = true;
+            }
+        }
         let db = Self {
             path: path.to_path_buf(),
             meta,
             map,
             start,
+            blank,
         };
         // A few milliseconds per thousand tiles: damage is found here, not
         // as a silently wrong likelihood.
@@ -221,6 +243,12 @@ impl Database {
     pub fn descriptor(&self, index: usize) -> Option<&[f32]> {
         let d = self.meta.dim;
         self.descriptors().get(index * d..(index + 1) * d)
+    }
+
+    /// Whether tile `index` had imagery when the database was built (see
+    /// [`DbMeta::blank`]).
+    pub fn has_imagery(&self, index: usize) -> bool {
+        !self.blank.get(index).copied().unwrap_or(false)
     }
 
     /// Refuses a model other than the one the database was built with.
@@ -284,6 +312,12 @@ pub fn build(
         dim: c.descriptor_dim(),
         model_hash: model.hash(),
         source: source.describe(),
+        blank: grid
+            .tiles()
+            .enumerate()
+            .filter(|(_, t)| source.coverage(&grid, *t).is_some_and(|c| c < BLANK_BELOW))
+            .map(|(i, _)| i as u32)
+            .collect(),
     };
     let batch = options.batch.max(1);
     let partial = partial_dir(path);

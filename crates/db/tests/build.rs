@@ -298,3 +298,53 @@ fn a_second_build_of_the_same_output_is_refused_while_one_runs() {
     let (resumed, _) = finish(&path, &model, &city, grid);
     assert_eq!(resumed, 16, "the first build's batch was kept");
 }
+
+/// A source whose imagery misses the westmost column of tiles.
+struct WestBlank<'a>(CityTiles<'a>);
+
+impl SatelliteSource for WestBlank<'_> {
+    fn describe(&self) -> String {
+        self.0.describe()
+    }
+    fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError> {
+        if tile.col == 0 {
+            return Ok(RgbImage::new(px, px));
+        }
+        self.0.tile(grid, tile, px)
+    }
+    fn coverage(&self, _grid: &TileGrid, tile: TileId) -> Option<f64> {
+        Some(if tile.col == 0 { 0.2 } else { 1.0 })
+    }
+}
+
+/// Tiles the imagery does not cover are recorded in the database (#22), and
+/// a source that covers everything leaves the file as it was.
+#[test]
+fn tiles_without_imagery_are_recorded() {
+    let (city, grid, model) = setup();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db.safetensors");
+    let mut source = WestBlank(CityTiles::whole(&city));
+    build(&path, &model, &mut source, grid, OPTIONS, |_| {}).unwrap();
+    let db = Database::open(&path).unwrap();
+    assert_eq!(db.meta().blank.len(), grid.rows() as usize);
+    for (i, t) in grid.tiles().enumerate() {
+        assert_eq!(db.has_imagery(i), t.col != 0, "tile {t:?}");
+    }
+    let whole = dir.path().join("whole.safetensors");
+    let db = build(
+        &whole,
+        &model,
+        &mut CityTiles::whole(&city),
+        grid,
+        OPTIONS,
+        |_| {},
+    )
+    .unwrap();
+    assert!(db.meta().blank.is_empty() && (0..db.len()).all(|i| db.has_imagery(i)));
+    let text = String::from_utf8_lossy(&std::fs::read(&whole).unwrap()[..2000]).to_string();
+    assert!(
+        !text.contains("blank"),
+        "a fully covered database names blank tiles"
+    );
+}

@@ -12,4 +12,4 @@ pub mod output;
 
 pub use localizer::LocalizeError;
 pub use localizer::{FrameInput, Localizer, LocalizerConfig, StepRecord, Timing};
-pub use measurement::{Buffers, TileMeasurement};
+pub use measurement::{no_information, Buffers, TileMeasurement};

@@ -82,7 +82,60 @@ impl MeasurementModel for TileMeasurement<'_> {
             &mut b.cache,
             &mut b.similarities,
         );
+        // A particle in a tile without imagery: its similarity (to blank
+        // pixels) means nothing, so it takes no part in the frame's best
+        // score and gets the likelihood of no information (below).
+        let blank = !db.meta().blank.is_empty();
+        if blank {
+            for (s, t) in b.similarities.iter_mut().zip(&b.tiles) {
+                if t.is_some_and(|k| !db.has_imagery(k as usize)) {
+                    *s = f32::NAN;
+                }
+            }
+        }
         self.shortcut += start.elapsed();
         SimilarityLikelihood::new(self.model, &b.similarities).log_likelihoods(particles, out);
+        if blank {
+            let no_imagery = |t: &Option<u32>| t.is_some_and(|k| !db.has_imagery(k as usize));
+            let flat = no_information(
+                out.iter()
+                    .zip(&b.tiles)
+                    .filter(|(_, t)| t.is_some() && !no_imagery(t))
+                    .map(|(l, _)| *l),
+            );
+            for (l, t) in out.iter_mut().zip(&b.tiles) {
+                if no_imagery(t) {
+                    *l = flat;
+                }
+            }
+        }
+    }
+}
+
+/// The log-likelihood of a place the map says nothing about: p(z | x) is
+/// then p(z), the mean of the likelihoods where the map does say something
+/// (log-mean-exp of `logs`); 0 when there are none.
+pub fn no_information(logs: impl Iterator<Item = f64>) -> f64 {
+    let logs: Vec<f64> = logs.filter(|l| l.is_finite()).collect();
+    let Some(m) = logs.iter().copied().reduce(f64::max) else {
+        return 0.0;
+    };
+    m + (logs.iter().map(|l| (l - m).exp()).sum::<f64>() / logs.len() as f64).ln()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::no_information;
+
+    #[test]
+    fn no_information_is_the_mean_likelihood() {
+        // ln((e⁰ + e⁻² + e⁻⁴) / 3) = ln(1.15365 / 3) = ln(0.38455) = −0.95568.
+        let l = no_information([0.0, -2.0, -4.0].into_iter());
+        assert!((l - -0.955_68).abs() < 1e-5, "{l}");
+        assert_eq!(no_information(std::iter::empty()), 0.0);
+        assert_eq!(
+            no_information([-1e300, f64::NEG_INFINITY].into_iter()),
+            -1e300
+        );
     }
 }

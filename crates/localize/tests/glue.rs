@@ -386,3 +386,105 @@ fn check_gpx_order(text: &str) {
         }
     }
 }
+
+/// The city's tiles with the westmost column missing from the imagery.
+struct WestBlank<'a>(CitySource<'a>);
+
+impl rewag_data::sources::SatelliteSource for WestBlank<'_> {
+    fn describe(&self) -> String {
+        self.0.describe()
+    }
+    fn tile(
+        &mut self,
+        grid: &TileGrid,
+        tile: rewag_geo::TileId,
+        px: u32,
+    ) -> Result<image::RgbImage, rewag_data::DataError> {
+        if tile.col == 0 {
+            return Ok(image::RgbImage::new(px, px));
+        }
+        self.0.tile(grid, tile, px)
+    }
+    fn coverage(&self, _grid: &TileGrid, tile: rewag_geo::TileId) -> Option<f64> {
+        Some(if tile.col == 0 { 0.0 } else { 1.0 })
+    }
+}
+
+/// A particle in a tile without imagery gets the likelihood of no
+/// information (the mean of the others'), and its blank tile's score takes
+/// no part in the frame's best score: the other particles are scored as if
+/// it were not there (#22).
+#[test]
+fn particles_in_tiles_without_imagery_get_no_information() {
+    let dir = tempfile::tempdir().unwrap();
+    let (city, model, _) = setup(dir.path());
+    let grid = TileGrid::new(
+        SearchArea::in_frame(*city.frame(), Enu::new(-240.0, -180.0), 480.0, 360.0).unwrap(),
+        60.0,
+    )
+    .unwrap();
+    let options = BuildOptions {
+        tile_px: 32,
+        batch: 20,
+    };
+    let db = build(
+        &dir.path().join("blank.safetensors"),
+        &model,
+        &mut WestBlank(CitySource { city: &city }),
+        grid,
+        options,
+        |_| {},
+    )
+    .unwrap();
+    let img = city.view(
+        &Camera::street(Enu::new(10.0, 5.0), 1.0, 90.0, 32, 16),
+        Condition::Sunny,
+    );
+    let c = &model.config;
+    let frame = model.ground_frame(preprocess::batch(
+        &[&img],
+        c.ground_size,
+        c.normalization,
+        &model.device,
+    ));
+    let scorer = rewag_net::shortcut::FrameScorer::new(model.pose_basis(&frame));
+    let scores = |positions: &[Enu]| -> (Vec<f64>, Vec<f32>) {
+        let particles = Particles::from_positions(positions, None);
+        let mut buffers = Buffers::default();
+        let mut m = TileMeasurement::new(
+            &db,
+            &scorer,
+            1.0,
+            SimilarityModel::Gaussian { sigma: 0.1 },
+            &mut buffers,
+        );
+        let mut out = vec![0.0; positions.len()];
+        m.log_likelihoods(&particles, &mut out);
+        (out, buffers.similarities)
+    };
+    let imaged = [
+        Enu::new(0.0, 0.0),
+        Enu::new(17.3, -44.1),
+        Enu::new(200.0, -170.0),
+    ];
+    let blank = [Enu::new(-230.0, 0.0), Enu::new(-200.0, 150.0)];
+    let outside = Enu::new(1000.0, 0.0);
+    let all: Vec<Enu> = imaged
+        .iter()
+        .chain(&blank)
+        .copied()
+        .chain([outside])
+        .collect();
+    let (out, sims) = scores(&all);
+    let (alone, _) = scores(&imaged);
+    for i in 0..imaged.len() {
+        assert_eq!(out[i], alone[i], "imaged particle {i}");
+    }
+    let flat = rewag_localize::no_information(alone.iter().copied());
+    for i in imaged.len()..imaged.len() + blank.len() {
+        assert!(sims[i].is_nan(), "blank particle {i}'s score is not used");
+        assert_eq!(out[i], flat, "blank particle {i}");
+    }
+    // Outside the database stays the floor, below no information.
+    assert!(out[all.len() - 1] < flat);
+}
