@@ -573,19 +573,22 @@ fn a_geotiff_that_misses_the_area_is_refused() {
     let model = root.join("models/synthetic-small.safetensors");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("db.safetensors");
-    let r = rewag(&[
-        "build-db",
-        "--model",
-        model.to_str().unwrap(),
-        "--geotiff",
-        tiff.to_str().unwrap(),
-        "--origin",
-        "10,10",
-        "--extent",
-        "300,300",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let build_at = |origin: &str| {
+        rewag(&[
+            "build-db",
+            "--model",
+            model.to_str().unwrap(),
+            "--geotiff",
+            tiff.to_str().unwrap(),
+            "--origin",
+            origin,
+            "--extent",
+            "300,300",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let r = build_at("10,10");
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(!r.status.success(), "{err}");
     assert!(err.contains("covers none of the 25 tiles"), "{err}");
@@ -594,19 +597,7 @@ fn a_geotiff_that_misses_the_area_is_refused() {
     // Centred on the raster's north-west corner (GDAL: 37°40'14.80" N,
     // 128°39'19.42" E), part of the area has imagery: built, with a warning
     // that counts the tiles outside it.
-    let r = rewag(&[
-        "build-db",
-        "--model",
-        model.to_str().unwrap(),
-        "--geotiff",
-        tiff.to_str().unwrap(),
-        "--origin",
-        "37.670778,128.655394",
-        "--extent",
-        "300,300",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let r = build_at("37.670778,128.655394");
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(r.status.success(), "{err}");
     assert!(err.contains("of 25 tiles lie outside the imagery"), "{err}");

@@ -74,21 +74,28 @@ fn with_overlapping_tiles_particles_are_scored_at_the_nearest_centre() {
     scored_at_tile_and_offset(&city, &model, &db, 0.25);
 }
 
-/// Every particle inside the database is scored, through the shortcut, as
-/// the network scores its pose in its tile, at most `reach` (normalized)
-/// from that tile's centre; particles outside get NaN and the floor.
-fn scored_at_tile_and_offset(city: &City, model: &Model, db: &Database, reach: f64) {
+/// The ground branch's pass over one street view of `city` (at (10, 5),
+/// heading 1 rad).
+fn one_frame(city: &City, model: &Model) -> rewag_net::GroundFrame {
     let img = city.view(
         &Camera::street(Enu::new(10.0, 5.0), 1.0, 90.0, 32, 16),
         Condition::Sunny,
     );
     let c = &model.config;
-    let frame = model.ground_frame(preprocess::batch(
+    model.ground_frame(preprocess::batch(
         &[&img],
         c.ground_size,
         c.normalization,
         &model.device,
-    ));
+    ))
+}
+
+/// Every particle inside the database is scored, through the shortcut, as
+/// the network scores its pose in its tile, at most `reach` (normalized)
+/// from that tile's centre; particles outside get NaN and the floor.
+fn scored_at_tile_and_offset(city: &City, model: &Model, db: &Database, reach: f64) {
+    let c = &model.config;
+    let frame = one_frame(city, model);
     let scorer = rewag_net::shortcut::FrameScorer::new(model.pose_basis(&frame));
     let heading = 1.0f64;
     let positions = [
@@ -436,17 +443,7 @@ fn particles_in_tiles_without_imagery_get_no_information() {
         |_| {},
     )
     .unwrap();
-    let img = city.view(
-        &Camera::street(Enu::new(10.0, 5.0), 1.0, 90.0, 32, 16),
-        Condition::Sunny,
-    );
-    let c = &model.config;
-    let frame = model.ground_frame(preprocess::batch(
-        &[&img],
-        c.ground_size,
-        c.normalization,
-        &model.device,
-    ));
+    let frame = one_frame(&city, &model);
     let scorer = rewag_net::shortcut::FrameScorer::new(model.pose_basis(&frame));
     let scores = |positions: &[Enu]| -> (Vec<f64>, Vec<f32>) {
         let particles = Particles::from_positions(positions, None);
