@@ -84,7 +84,52 @@ pub struct StepRecord {
     pub timing: Timing,
 }
 
-/// A running localization of one sequence.
+/// A running localization of one sequence: give it frames one at a time.
+///
+/// Three frames of a drive along a street of a synthetic city, with a
+/// small untrained model (a real run loads one with `Model::load` and
+/// opens its database with `Database::open`):
+///
+/// ```
+/// use burn::tensor::Device;
+/// use rewag_data::sources::CitySource;
+/// use rewag_db::{build, BuildOptions};
+/// use rewag_filter::{FilterConfig, Initialization};
+/// use rewag_geo::{Enu, SearchArea, TileGrid};
+/// use rewag_localize::{FrameInput, Localizer, LocalizerConfig};
+/// use rewag_net::{Model, NetConfig};
+/// use rewag_world::{Camera, City, CityConfig, Condition, Style};
+///
+/// let city = City::new(CityConfig { seed: 8, style: Style::Grid, size: 600.0, origin: None })?;
+/// let model = Model::new(NetConfig::tiny(), &Device::flex(), 1)?;
+/// let area = SearchArea::in_frame(*city.frame(), Enu::new(-180.0, -180.0), 360.0, 360.0)?;
+/// let grid = TileGrid::new(area, 60.0)?;
+/// let dir = tempfile::tempdir()?;
+/// let options = BuildOptions { tile_px: 32, batch: 16 };
+/// let db = build(&dir.path().join("db.safetensors"), &model, &mut CitySource { city: &city }, grid, options, |_| {})?;
+///
+/// let config = LocalizerConfig {
+///     filter: FilterConfig { particles: 2_000, seed: 1, ..FilterConfig::default() },
+///     ..LocalizerConfig::default()
+/// };
+/// let prior = Initialization::Gaussian { centre: Enu::new(0.0, 0.0), sigma: 100.0 };
+/// let mut localizer = Localizer::new(&model, &db, &config, prior)?;
+/// let east = std::f64::consts::FRAC_PI_2;
+/// for k in 0..3 {
+///     let at = Enu::new(-20.0 + 10.0 * k as f64, 0.0);
+///     let frame = FrameInput {
+///         image: city.view(&Camera::street(at, east, 90.0, 32, 16), Condition::Sunny),
+///         time: k as f64,
+///         odometry: Enu::new(if k == 0 { 0.0 } else { 10.0 }, 0.0),
+///         heading: east,
+///         truth: None,
+///     };
+///     let step = localizer.step(&frame);
+///     println!("frame {}: {:.1} m E, {:.1} m N, spread {:.0} m", step.index, step.estimate.mean.x, step.estimate.mean.y, step.estimate.spread);
+///     assert!(step.estimate.spread.is_finite());
+/// }
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub struct Localizer<'a> {
     model: &'a Model,
     db: &'a Database,
