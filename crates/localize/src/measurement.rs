@@ -86,9 +86,10 @@ impl MeasurementModel for TileMeasurement<'_> {
         // pixels) means nothing, so it takes no part in the frame's best
         // score and gets the likelihood of no information (below).
         let blank = !db.meta().blank.is_empty();
+        let no_imagery = |t: &Option<u32>| t.is_some_and(|k| !db.has_imagery(k as usize));
         if blank {
             for (s, t) in b.similarities.iter_mut().zip(&b.tiles) {
-                if t.is_some_and(|k| !db.has_imagery(k as usize)) {
+                if no_imagery(t) {
                     *s = f32::NAN;
                 }
             }
@@ -96,7 +97,6 @@ impl MeasurementModel for TileMeasurement<'_> {
         self.shortcut += start.elapsed();
         SimilarityLikelihood::new(self.model, &b.similarities).log_likelihoods(particles, out);
         if blank {
-            let no_imagery = |t: &Option<u32>| t.is_some_and(|k| !db.has_imagery(k as usize));
             let flat = no_information(
                 out.iter()
                     .zip(&b.tiles)
