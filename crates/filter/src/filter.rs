@@ -2,10 +2,11 @@ use crate::measurement::MeasurementModel;
 use crate::metrics::{Estimate, StepMetrics};
 use crate::motion::MotionModel;
 use crate::resample::ResamplePolicy;
-use crate::{weights, Initialization, Particles};
+use crate::{weights, HeadingPrior, Initialization, Particles};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_geo::Enu;
+use rewag_geo::VehicleMotion;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -16,9 +17,9 @@ use thiserror::Error;
 pub struct FilterConfig {
     /// Number of particles (paper: 30,000).
     pub particles: usize,
-    /// Give each particle its own heading (radians), starting at this value;
+    /// Give each particle its own (camera) heading, drawn from this prior;
     /// `None` when the compass heading is shared by all particles.
-    pub initial_heading: Option<f64>,
+    pub heading: Option<HeadingPrior>,
     pub motion: MotionModel,
     pub resampling: ResamplePolicy,
     /// Fraction of the particles re-seeded from the recovery source when the
@@ -42,7 +43,7 @@ impl Default for FilterConfig {
     fn default() -> Self {
         Self {
             particles: 30_000,
-            initial_heading: None,
+            heading: None,
             motion: MotionModel::default(),
             resampling: ResamplePolicy::default(),
             recovery_fraction: 0.1,
@@ -74,6 +75,12 @@ impl FilterConfig {
                 });
             }
         }
+        if let Some(h) = &self.heading {
+            h.validate().map_err(|why| FilterError::Config {
+                field: "heading",
+                why,
+            })?;
+        }
         if let Some(beta) = self.resampling.ess_threshold {
             if !(0.0..=1.0).contains(&beta) {
                 return Err(FilterError::Config {
@@ -94,6 +101,8 @@ pub enum FilterError {
     Prior(String),
     #[error("invalid filter setting `{field}`: {why}")]
     Config { field: &'static str, why: String },
+    #[error("odometry in the vehicle's axes needs particles with their own headings (FilterConfig::heading)")]
+    NoHeadings,
 }
 
 /// Why the filter had to recover.
@@ -206,7 +215,7 @@ impl ParticleFilter {
         config.validate()?;
         prior.validate().map_err(FilterError::Prior)?;
         let mut rng = Pcg64Mcg::seed_from_u64(config.seed);
-        let particles = prior.sample(config.particles, config.initial_heading, &mut rng);
+        let particles = prior.sample(config.particles, config.heading, &mut rng);
         let n = particles.len() as f64;
         Ok(Self {
             config,
@@ -249,6 +258,33 @@ impl ParticleFilter {
         self.config
             .motion
             .apply(&mut self.particles, delta, heading_change, seed, self.step);
+    }
+
+    /// Motion update with odometry in the vehicle's axes: each particle
+    /// moves along its own heading (the camera's, less `mount_yaw`). The
+    /// particles must carry headings ([`FilterConfig::heading`]).
+    pub fn predict_vehicle(
+        &mut self,
+        motion: VehicleMotion,
+        mount_yaw: f64,
+    ) -> Result<(), FilterError> {
+        if !motion.is_finite() {
+            return Err(FilterError::Config {
+                field: "odometry",
+                why: format!("{motion:?} is not finite"),
+            });
+        }
+        self.step += 1;
+        let seed = self.config.seed;
+        if self
+            .config
+            .motion
+            .apply_vehicle(&mut self.particles, motion, mount_yaw, seed, self.step)
+        {
+            Ok(())
+        } else {
+            Err(FilterError::NoHeadings)
+        }
     }
 
     /// Measurement update: weight by the model's log-likelihoods, recover if
@@ -356,6 +392,10 @@ impl ParticleFilter {
             self.particles.x[i] = p.x;
             self.particles.y[i] = p.y;
             self.particles.log_weight[i] = lw;
+            // A heading the filter lost is as likely any way round.
+            if let Some(h) = self.particles.heading.as_mut() {
+                h[i] = HeadingPrior::Uniform.draw(&mut self.rng);
+            }
         }
         if weights::normalize(&mut self.particles.log_weight).is_none() {
             self.particles.equalize();
@@ -368,10 +408,16 @@ impl ParticleFilter {
     pub fn estimate(&self) -> Estimate {
         let p = &self.particles;
         let mean = weights::mean(&p.x, &p.y, &p.log_weight);
+        let heading = p
+            .heading
+            .as_ref()
+            .map(|h| weights::circular_mean(h, &p.log_weight));
         Estimate {
             mean,
             spread: weights::rms_distance(&p.x, &p.y, &p.log_weight, mean),
             ess: self.last_ess,
+            heading: heading.map(|h| h.0),
+            heading_spread: heading.map(|h| h.1),
         }
     }
 

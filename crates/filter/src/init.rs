@@ -62,10 +62,49 @@ impl Initialization {
         }
     }
 
-    /// N equally weighted particles; with `heading`, each carries that
-    /// heading (radians).
-    pub fn sample(&self, n: usize, heading: Option<f64>, rng: &mut impl Rng) -> Particles {
+    /// N equally weighted particles; with `heading`, each carries a
+    /// heading drawn from it.
+    pub fn sample(&self, n: usize, heading: Option<HeadingPrior>, rng: &mut impl Rng) -> Particles {
         let positions: Vec<Enu> = (0..n).map(|k| self.draw(rng, k)).collect();
-        Particles::from_positions(&positions, heading.map(|h| vec![h; n]))
+        let headings = heading.map(|h| (0..n).map(|_| h.draw(rng)).collect());
+        Particles::from_positions(&positions, headings)
+    }
+}
+
+/// Where the particles' own headings start, when they carry one (radians,
+/// clockwise from north): without a compass, anywhere.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum HeadingPrior {
+    /// Every heading equally likely.
+    Uniform,
+    /// A heading known roughly: von Mises-like, drawn as a wrapped Gaussian.
+    Gaussian { mean: f64, sigma: f64 },
+}
+
+impl HeadingPrior {
+    pub fn validate(&self) -> Result<(), String> {
+        match *self {
+            Self::Uniform => Ok(()),
+            Self::Gaussian { mean, sigma } => {
+                if mean.is_finite() && sigma.is_finite() && sigma >= 0.0 {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "heading prior {mean} rad, σ {sigma} rad must be finite with σ ≥ 0"
+                    ))
+                }
+            }
+        }
+    }
+
+    pub fn draw(&self, rng: &mut impl Rng) -> f64 {
+        match *self {
+            Self::Uniform => rng.random_range(0.0..std::f64::consts::TAU),
+            Self::Gaussian { mean, sigma } => {
+                let e: f64 = rng.sample(StandardNormal);
+                rewag_geo::heading::wrap_rad(mean + sigma * e)
+            }
+        }
     }
 }

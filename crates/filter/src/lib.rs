@@ -48,7 +48,7 @@ pub mod weights;
 pub use filter::{
     FilterConfig, FilterError, ParticleFilter, Recovery, RecoveryReason, UpdateReport,
 };
-pub use init::Initialization;
+pub use init::{HeadingPrior, Initialization};
 pub use measurement::{MeasurementModel, SimilarityLikelihood, SimilarityModel};
 pub use metrics::{Estimate, RunSummary, StepMetrics};
 pub use motion::MotionModel;

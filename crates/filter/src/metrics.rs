@@ -11,6 +11,13 @@ pub struct Estimate {
     pub spread: f64,
     /// Effective sample size before any resampling of this step.
     pub ess: f64,
+    /// Weighted circular mean of the particles' headings (radians), when
+    /// they carry their own.
+    #[serde(default)]
+    pub heading: Option<f64>,
+    /// Circular standard deviation √(−2 ln R) of those headings, radians.
+    #[serde(default)]
+    pub heading_spread: Option<f64>,
 }
 
 /// One step's record when the truth is known.
@@ -64,6 +71,8 @@ mod tests {
                 mean: Enu::default(),
                 spread: 5.0,
                 ess: 1.0,
+                heading: None,
+                heading_spread: None,
             },
             truth: Enu::default(),
             error,

@@ -3,7 +3,7 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 use rayon::prelude::*;
-use rewag_geo::{heading::wrap_rad, Enu};
+use rewag_geo::{heading::wrap_rad, Enu, VehicleMotion};
 use serde::{Deserialize, Serialize};
 
 /// Odometry motion model (`DESIGN.md` §4): x ← x + Δ + ‖Δ‖·σ_m·ε.
@@ -17,6 +17,10 @@ pub struct MotionModel {
     pub min_sigma: f64,
     /// Heading noise per step, radians, for particles that carry a heading.
     pub heading_sigma: f64,
+    /// Further heading noise as a fraction of the odometry's yaw change
+    /// (a turn measured by wheels or visual odometry is less sure than a
+    /// straight).
+    pub yaw_sigma: f64,
 }
 
 impl Default for MotionModel {
@@ -26,6 +30,7 @@ impl Default for MotionModel {
             min_sigma: 0.0,
             // 1% of a full turn, the paper's simulated heading noise.
             heading_sigma: 0.01 * std::f64::consts::TAU,
+            yaw_sigma: 0.05,
         }
     }
 }
@@ -65,6 +70,53 @@ impl MotionModel {
                 }
             }
         };
+        Self::for_blocks(p, move_block);
+    }
+
+    /// Moves every particle by the vehicle-frame `motion`, each in its own
+    /// heading's axes, and turns it by the motion's yaw; the position noise
+    /// is as in [`Self::apply`], the heading noise `heading_sigma` plus
+    /// `yaw_sigma`·|yaw|. A particle's heading is the camera's, so the
+    /// vehicle's is that minus `mount_yaw` (radians). Particles without
+    /// headings cannot be moved so: `false`, and nothing moves.
+    pub fn apply_vehicle(
+        &self,
+        p: &mut Particles,
+        motion: VehicleMotion,
+        mount_yaw: f64,
+        seed: u64,
+        step: u64,
+    ) -> bool {
+        if p.heading.is_none() {
+            return false;
+        }
+        let distance = motion.forward.hypot(motion.left);
+        let sigma = (distance * self.displacement_sigma).max(self.min_sigma);
+        let hs = self.heading_sigma + self.yaw_sigma * motion.yaw.abs();
+        let move_block = |b: usize, xs: &mut [f64], ys: &mut [f64], h: Option<&mut [f64]>| {
+            let mut rng = block_rng(seed, step, b);
+            let h = h.expect("particles with headings");
+            for ((x, y), h) in xs.iter_mut().zip(ys.iter_mut()).zip(h.iter_mut()) {
+                let d = motion.displacement(*h - mount_yaw);
+                let ex: f64 = StandardNormal.sample(&mut rng);
+                let ey: f64 = StandardNormal.sample(&mut rng);
+                let eh: f64 = StandardNormal.sample(&mut rng);
+                *x += d.x + sigma * ex;
+                *y += d.y + sigma * ey;
+                *h = wrap_rad(motion.heading_after(*h) + hs * eh);
+            }
+        };
+        Self::for_blocks(p, move_block);
+        true
+    }
+
+    /// Runs `f(block, xs, ys, headings)` over the particles in blocks of
+    /// [`BLOCK`], in parallel.
+    fn for_blocks(
+        p: &mut Particles,
+        f: impl Fn(usize, &mut [f64], &mut [f64], Option<&mut [f64]>) + Sync,
+    ) {
+        let move_block = f;
         let xs = p.x.par_chunks_mut(BLOCK);
         let ys = p.y.par_chunks_mut(BLOCK);
         match p.heading.as_mut() {
@@ -78,5 +130,82 @@ impl MotionModel {
                 .enumerate()
                 .for_each(|(b, (x, y))| move_block(b, x, y, None)),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::FRAC_PI_2;
+
+    #[test]
+    fn vehicle_motion_follows_each_particles_heading() {
+        let noiseless = MotionModel {
+            displacement_sigma: 0.0,
+            min_sigma: 0.0,
+            heading_sigma: 0.0,
+            yaw_sigma: 0.0,
+        };
+        // One particle facing north, one east; the camera looks 30° right.
+        let mount = 30f64.to_radians();
+        let mut p = Particles::from_positions(
+            &[Enu::new(0.0, 0.0), Enu::new(100.0, 0.0)],
+            Some(vec![mount, FRAC_PI_2 + mount]),
+        );
+        let turn_left = VehicleMotion {
+            forward: 10.0,
+            left: 1.0,
+            yaw: FRAC_PI_2,
+        };
+        assert!(noiseless.apply_vehicle(&mut p, turn_left, mount, 1, 1));
+        // North-facing: 10 m north, 1 m west, now facing west.
+        assert!((p.x[0] + 1.0).abs() < 1e-9 && (p.y[0] - 10.0).abs() < 1e-9);
+        let h = p.heading.as_ref().unwrap();
+        assert!(
+            rewag_geo::heading::diff_rad(h[0], 1.5 * std::f64::consts::PI + mount).abs() < 1e-9
+        );
+        // East-facing: 10 m east, 1 m north, now facing north.
+        assert!((p.x[1] - 110.0).abs() < 1e-9 && (p.y[1] - 1.0).abs() < 1e-9);
+        assert!(rewag_geo::heading::diff_rad(h[1], mount).abs() < 1e-9);
+
+        // Without per-particle headings nothing moves.
+        let mut shared = Particles::from_positions(&[Enu::new(0.0, 0.0)], None);
+        assert!(!noiseless.apply_vehicle(&mut shared, turn_left, 0.0, 1, 1));
+        assert_eq!(shared.x[0], 0.0);
+    }
+
+    #[test]
+    fn a_turn_spreads_headings_more_than_a_straight() {
+        let m = MotionModel {
+            heading_sigma: 0.01,
+            yaw_sigma: 0.1,
+            ..MotionModel::default()
+        };
+        let spread = |yaw: f64| {
+            let mut p =
+                Particles::from_positions(&vec![Enu::new(0.0, 0.0); 4000], Some(vec![1.0; 4000]));
+            m.apply_vehicle(
+                &mut p,
+                VehicleMotion {
+                    forward: 10.0,
+                    left: 0.0,
+                    yaw,
+                },
+                0.0,
+                3,
+                1,
+            );
+            let h = p.heading.unwrap();
+            let mean = 1.0 - yaw;
+            (h.iter()
+                .map(|v| rewag_geo::heading::diff_rad(*v, mean).powi(2))
+                .sum::<f64>()
+                / 4000.0)
+                .sqrt()
+        };
+        let (straight, turn) = (spread(0.0), spread(FRAC_PI_2));
+        // σ = 0.01 straight, 0.01 + 0.1·π/2 = 0.167 in the turn.
+        assert!((straight - 0.01).abs() < 0.001, "{straight}");
+        assert!((turn - 0.167).abs() < 0.01, "{turn}");
     }
 }

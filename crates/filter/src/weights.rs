@@ -132,6 +132,26 @@ pub fn rms_distance(x: &[f64], y: &[f64], log_weights: &[f64], centre: Enu) -> f
     s.max(0.0).sqrt()
 }
 
+/// Weighted circular mean of angles (radians) and their circular standard
+/// deviation √(−2 ln R), R the mean resultant length: (mean, spread).
+/// The spread is ∞ when the angles cancel out (R = 0).
+pub fn circular_mean(angles: &[f64], log_weights: &[f64]) -> (f64, f64) {
+    let n = angles.len();
+    let s = block_sum(n, |r| {
+        r.map(|i| log_weights[i].exp() * angles[i].sin()).sum()
+    });
+    let c = block_sum(n, |r| {
+        r.map(|i| log_weights[i].exp() * angles[i].cos()).sum()
+    });
+    let r = s.hypot(c).min(1.0);
+    let spread = if r > 0.0 {
+        (-2.0 * r.ln()).max(0.0).sqrt()
+    } else {
+        f64::INFINITY
+    };
+    (rewag_geo::heading::wrap_rad(s.atan2(c)), spread)
+}
+
 /// Weighted covariance [[xx, xy], [xy, yy]] about the weighted mean.
 pub fn covariance(x: &[f64], y: &[f64], log_weights: &[f64]) -> [[f64; 2]; 2] {
     let m = mean(x, y, log_weights);
@@ -202,6 +222,18 @@ mod tests {
         let mut nan = vec![0.0, f64::NAN];
         assert_eq!(normalize(&mut nan), None);
         assert_eq!(normalize(&mut [f64::INFINITY, 0.0]), None);
+    }
+
+    #[test]
+    fn circular_mean_wraps_through_north() {
+        // 350° and 10°, equally weighted: north, not south.
+        let lw = [0.5f64.ln(); 2];
+        let (m, spread) = circular_mean(&[350f64.to_radians(), 10f64.to_radians()], &lw);
+        assert!(rewag_geo::heading::diff_rad(m, 0.0).abs() < 1e-12, "{m}");
+        // R = cos 10°: √(−2 ln cos 10°) = 0.17498 rad, close to the 10° spread.
+        assert!((spread - 0.174_98).abs() < 1e-5, "{spread}");
+        let (_, flat) = circular_mean(&[0.0, std::f64::consts::PI], &lw);
+        assert!(flat > 5.0, "opposite headings: {flat}");
     }
 
     #[test]

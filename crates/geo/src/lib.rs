@@ -33,8 +33,10 @@ mod error;
 mod grid;
 pub mod heading;
 pub mod mercator;
+mod odometry;
 mod wgs84;
 
 pub use error::GeoError;
 pub use grid::{Offset, SearchArea, TileGrid, TileId, TileLocation};
+pub use odometry::{Odometry, VehicleMotion};
 pub use wgs84::{Ecef, Enu, LatLon, LocalFrame};
