@@ -77,17 +77,12 @@ pub fn run(a: DemoArgs) -> Result<()> {
         .model
         .clone()
         .unwrap_or_else(|| default_model("synthetic-small.safetensors"));
-    let filter = crate::localize::FilterArgs {
-        particles: a.particles,
-        similarity_sigma: a.similarity_sigma,
-        multinomial_every_step: false,
-        tempering_ess: None,
-        seed: a.seed,
-    };
-    filter.config(None)?;
+    let filter = crate::localize::FilterArgs::new(a.particles, a.similarity_sigma, a.seed);
+    let drive_args = DriveArgs::synthetic(a.seed, a.frames, 90.0, Condition::Sunny, 0.0);
+    filter.config(None, &drive_args)?;
     crate::args::writable_folder(&a.out)?;
     let model = load_model(&model_path)?;
-    let config = filter.config_for(&model)?;
+    let config = filter.config_for(&model, &drive_args)?;
     let city = City::new(CityConfig {
         seed: a.seed,
         style: Style::Grid,
@@ -119,16 +114,6 @@ pub fn run(a: DemoArgs) -> Result<()> {
         }
         None => build_db(&db_path, &model, &mut source, grid, None, 64)?,
     };
-    let drive_args = DriveArgs {
-        drive_seed: a.seed,
-        frames: a.frames,
-        spacing: 30.0,
-        fov: 90.0,
-        condition: Condition::Sunny,
-        mount_yaw: 0.0,
-        odometry_sigma: 0.02,
-        compass_sigma: 3.6,
-    };
     let drive = drive_args.drive(&city)?;
     let [e, n] = crate::grid::numbers::<2>("prior-offset", &a.prior_offset)?;
     let t0 = drive.frames[0].truth.position;
@@ -145,7 +130,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     );
     let map = city_map(&city, &grid, 1024);
     let outputs = OutputArgs {
-        out: a.out.clone(),
+        out: Some(a.out.clone()),
         clouds: Vec::new(),
         start_time: chrono::DateTime::UNIX_EPOCH,
     };
@@ -155,7 +140,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         &config,
         prior,
         drive.frames.len(),
-        |k| Ok(drive_args.frame(&city, &drive, k, &model)),
+        |k| Ok(drive_args.frame(&city, &drive, k, &model, &config)),
         Some(&map),
         &outputs,
     )?;

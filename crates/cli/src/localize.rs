@@ -5,12 +5,14 @@ use crate::db::load_model;
 use crate::grid::{latlon, numbers};
 use crate::source::{CityArgs, CitySource};
 use anyhow::{bail, Context, Result};
-use clap::Args;
+use clap::{Args, ValueEnum};
 use image::RgbImage;
 use rewag_db::Database;
-use rewag_filter::{FilterConfig, Initialization, RunSummary, SimilarityModel};
-use rewag_geo::{Enu, TileGrid};
-use rewag_localize::{figures, output, FrameInput, Localizer, LocalizerConfig, StepRecord};
+use rewag_filter::{FilterConfig, HeadingPrior, Initialization, RunSummary, SimilarityModel};
+use rewag_geo::{Enu, Odometry, TileGrid};
+use rewag_localize::{
+    figures, output, Compass, FrameInput, Localizer, LocalizerConfig, StepRecord,
+};
 use rewag_net::Model;
 use rewag_world::export::write_atomic;
 use rewag_world::{Camera, City, Condition, Drive, DriveConfig};
@@ -41,26 +43,89 @@ pub struct DriveArgs {
     /// Odometry noise, fraction of the displacement (≥ 0).
     #[arg(long, default_value_t = 0.02, allow_hyphen_values = true, value_parser = crate::args::non_negative)]
     pub odometry_sigma: f64,
-    /// Compass noise, degrees (≥ 0).
-    #[arg(long, default_value_t = 3.6, allow_hyphen_values = true, value_parser = crate::args::non_negative)]
-    pub compass_sigma: f64,
+    /// Compass noise, degrees (≥ 0): a synthetic drive's is simulated
+    /// (default 3.6). Above 5° the compass is not trusted as the heading but
+    /// weighed as a likelihood on each particle's own (any source).
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::args::non_negative)]
+    pub compass_sigma: Option<f64>,
+    /// The form of a synthetic drive's or a KITTI drive's odometry: `enu`
+    /// (east/north on the map) or `vehicle` (forward, left and yaw in the
+    /// vehicle's axes). Default: enu with a trusted compass, vehicle
+    /// otherwise (east/north presumes a heading).
+    #[arg(long)]
+    pub odometry: Option<OdometryForm>,
+}
+
+/// How odometry is given to the filter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum OdometryForm {
+    Enu,
+    Vehicle,
+}
+
+/// A compass noise up to this (degrees) is trusted as the heading itself.
+pub const TRUSTED_COMPASS_DEG: f64 = 5.0;
+
+/// The simulated compass noise of a synthetic drive when none is given
+/// (1% of a turn, the paper's).
+pub const DEFAULT_COMPASS_DEG: f64 = 3.6;
+
+impl OdometryForm {
+    /// The form asked for, else the one the compass mode needs.
+    pub fn resolve(asked: Option<Self>, compass: Compass) -> Self {
+        asked.unwrap_or(if compass.per_particle() {
+            Self::Vehicle
+        } else {
+            Self::Enu
+        })
+    }
 }
 
 impl DriveArgs {
+    /// A synthetic drive 30 m between frames with the paper's noise
+    /// (2% odometry, 3.6° compass), odometry in the form the compass needs.
+    pub fn synthetic(
+        seed: u64,
+        frames: usize,
+        fov: f64,
+        condition: Condition,
+        mount_yaw: f64,
+    ) -> Self {
+        Self {
+            drive_seed: seed,
+            frames,
+            spacing: 30.0,
+            fov,
+            condition,
+            mount_yaw,
+            odometry_sigma: 0.02,
+            compass_sigma: None,
+            odometry: None,
+        }
+    }
+
     pub fn drive(&self, city: &City) -> Result<Drive> {
         Ok(city.drive(DriveConfig {
             seed: self.drive_seed,
             frames: self.frames,
             spacing: self.spacing,
             odometry_sigma: self.odometry_sigma,
-            compass_sigma_deg: self.compass_sigma,
+            compass_sigma_deg: self.compass_sigma.unwrap_or(DEFAULT_COMPASS_DEG),
             mount_yaw_deg: self.mount_yaw,
             ..DriveConfig::default()
         })?)
     }
 
-    /// The camera frame of drive frame `k`, as the model sees it.
-    pub fn frame(&self, city: &City, drive: &Drive, k: usize, model: &Model) -> FrameInput {
+    /// The camera frame of drive frame `k`, as the model sees it, with the
+    /// odometry in the form `config` needs and no heading without a compass.
+    pub fn frame(
+        &self,
+        city: &City,
+        drive: &Drive,
+        k: usize,
+        model: &Model,
+        config: &LocalizerConfig,
+    ) -> FrameInput {
         let f = &drive.frames[k];
         let [h, w] = model.config.ground_size;
         let cam = Camera::street(
@@ -70,11 +135,16 @@ impl DriveArgs {
             w as u32,
             h as u32,
         );
+        let odometry = match OdometryForm::resolve(self.odometry, config.compass) {
+            OdometryForm::Enu => Odometry::Enu(f.odometry),
+            OdometryForm::Vehicle => Odometry::Vehicle(f.vehicle_odometry),
+        };
         FrameInput {
             image: city.view(&cam, self.condition),
             time: f.time,
-            odometry: f.odometry,
-            heading: f.compass + self.mount_yaw.to_radians(),
+            odometry,
+            heading: (config.compass != Compass::Absent)
+                .then(|| f.compass + self.mount_yaw.to_radians()),
             truth: Some(f.truth.position),
         }
     }
@@ -167,6 +237,41 @@ pub struct FilterArgs {
     /// Filter seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Localize without a compass: every particle carries its own heading,
+    /// moved by the odometry's yaw and weighed by the images alone.
+    #[arg(long)]
+    pub no_compass: bool,
+    /// With no compass (or an untrusted one): the particles' headings start
+    /// around this heading, degrees clockwise from north, instead of
+    /// anywhere.
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::args::finite)]
+    pub prior_heading: Option<f64>,
+    /// Heading noise the filter adds per frame to particles with their own
+    /// headings, degrees (plus 5% of the odometry's yaw change): about the
+    /// odometry's own yaw noise.
+    #[arg(long, default_value_t = 1.0, value_parser = crate::args::non_negative)]
+    pub heading_noise: f64,
+    /// The σ of `--prior-heading`, degrees (> 0).
+    #[arg(long, default_value_t = 30.0, requires = "prior_heading", value_parser = crate::args::positive)]
+    pub prior_heading_sigma: f64,
+}
+
+impl FilterArgs {
+    /// The paper's filter (systematic resampling, no tempering, a trusted
+    /// compass) with these particles, σ and seed.
+    pub fn new(particles: usize, similarity_sigma: Option<f64>, seed: u64) -> Self {
+        Self {
+            particles,
+            similarity_sigma,
+            multinomial_every_step: false,
+            tempering_ess: None,
+            seed,
+            no_compass: false,
+            prior_heading: None,
+            prior_heading_sigma: 30.0,
+            heading_noise: 1.0,
+        }
+    }
 }
 
 /// The similarity σ a run uses — the one asked for, else the model's own,
@@ -180,17 +285,45 @@ pub fn similarity_sigma(asked: Option<f64>, model: Option<f64>) -> (f64, &'stati
 }
 
 impl FilterArgs {
+    /// How the compass is treated: absent with `--no-compass`, a
+    /// likelihood when its noise `compass_sigma` (degrees) is above
+    /// [`TRUSTED_COMPASS_DEG`], else trusted.
+    pub fn compass(&self, compass_sigma: Option<f64>) -> Compass {
+        match compass_sigma {
+            _ if self.no_compass => Compass::Absent,
+            Some(s) if s > TRUSTED_COMPASS_DEG => Compass::Noisy {
+                sigma: s.to_radians(),
+            },
+            _ => Compass::Trusted,
+        }
+    }
+
     /// The localizer's settings for a model carrying the σ `model_sigma`
     /// (if any), checked: called with `None` before a database is built or
-    /// a model loaded, so that a bad flag is refused first.
-    pub fn config(&self, model_sigma: Option<f64>) -> Result<LocalizerConfig> {
+    /// a model loaded, so that a bad flag is refused first. `drive` gives
+    /// the compass noise and the camera's mount yaw.
+    pub fn config(&self, model_sigma: Option<f64>, drive: &DriveArgs) -> Result<LocalizerConfig> {
         crate::args::particles_fit(self.particles)?;
+        let compass = self.compass(drive.compass_sigma);
+        let heading = match self.prior_heading {
+            Some(_) if !compass.per_particle() => bail!(
+                "--prior-heading is for particles with their own headings: give --no-compass, \
+                 or a --compass-sigma above {TRUSTED_COMPASS_DEG}°"
+            ),
+            Some(h) => Some(HeadingPrior::Gaussian {
+                mean: h.to_radians(),
+                sigma: self.prior_heading_sigma.to_radians(),
+            }),
+            None => compass.per_particle().then_some(HeadingPrior::Uniform),
+        };
         let mut filter = FilterConfig {
             particles: self.particles,
             seed: self.seed,
             tempering_ess: self.tempering_ess,
+            heading,
             ..FilterConfig::default()
         };
+        filter.motion.heading_sigma = self.heading_noise.to_radians();
         if self.multinomial_every_step {
             filter.resampling = rewag_filter::ResamplePolicy {
                 scheme: rewag_filter::Scheme::Multinomial,
@@ -202,6 +335,8 @@ impl FilterArgs {
             similarity: SimilarityModel::Gaussian {
                 sigma: similarity_sigma(self.similarity_sigma, model_sigma).0,
             },
+            compass,
+            mount_yaw: drive.mount_yaw.to_radians(),
         };
         config
             .validate()
@@ -209,20 +344,31 @@ impl FilterArgs {
         Ok(config)
     }
 
-    /// [`Self::config`] for `model`, saying on stderr which σ it uses.
-    pub fn config_for(&self, model: &Model) -> Result<LocalizerConfig> {
+    /// [`Self::config`] for `model`, saying on stderr which σ and compass
+    /// mode it uses.
+    pub fn config_for(&self, model: &Model, drive: &DriveArgs) -> Result<LocalizerConfig> {
         let (sigma, from) = similarity_sigma(self.similarity_sigma, model.similarity_sigma);
         eprintln!("similarity σ = {sigma} ({from})");
-        self.config(model.similarity_sigma)
+        let config = self.config(model.similarity_sigma, drive)?;
+        match config.compass {
+            Compass::Trusted => {}
+            Compass::Noisy { sigma } => eprintln!(
+                "compass σ {:.1}° > {TRUSTED_COMPASS_DEG}°: weighed as a likelihood on each particle's own heading",
+                sigma.to_degrees()
+            ),
+            Compass::Absent => eprintln!("no compass: each particle carries its own heading"),
+        }
+        Ok(config)
     }
 }
 
 /// Where outputs go and which particle clouds to draw.
 #[derive(Args, Debug, Clone)]
 pub struct OutputArgs {
-    /// Folder for the track (CSV, GeoJSON, GPX) and figures (PNG).
-    #[arg(long)]
-    pub out: PathBuf,
+    /// Folder for the track (CSV, GeoJSON, GPX) and figures (PNG); not
+    /// with `--stream`, whose estimates go to stdout.
+    #[arg(long, required_unless_present = "stream", conflicts_with = "stream")]
+    pub out: Option<PathBuf>,
     /// Steps at which to draw the particle cloud, "0,10,50" (default:
     /// first, a quarter, half and last).
     #[arg(long, value_delimiter = ',')]
@@ -249,14 +395,15 @@ pub struct LocalizeArgs {
     #[command(flatten)]
     drive: DriveArgs,
     /// Or an image sequence: CSV with timestamp, image, lat, lon, heading,
-    /// odom_east, odom_north (heading and odometry required here).
+    /// and odom_east, odom_north or odom_forward, odom_left, odom_yaw
+    /// (odometry required here; heading unless --no-compass).
     /// A synthetic drive's flags (`--city`, `--frames`, …) mean nothing
     /// with it and are refused.
-    #[arg(long, value_name = "CSV", conflicts_with_all = ["kitti", "city", "frames", "drive_seed", "spacing", "condition", "odometry_sigma", "compass_sigma"])]
+    #[arg(long, value_name = "CSV", conflicts_with_all = ["kitti", "city", "frames", "drive_seed", "spacing", "condition", "odometry_sigma", "odometry"])]
     sequence: Option<PathBuf>,
     /// Or a KITTI raw drive folder (oxts/ and image_02/); as with
     /// `--sequence`, a synthetic drive's flags are refused.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["city", "frames", "drive_seed", "spacing", "condition", "odometry_sigma", "compass_sigma"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["city", "frames", "drive_seed", "spacing", "condition", "odometry_sigma"])]
     kitti: Option<PathBuf>,
     #[command(flatten)]
     prior: PriorArgs,
@@ -264,6 +411,40 @@ pub struct LocalizeArgs {
     filter: FilterArgs,
     #[command(flatten)]
     output: OutputArgs,
+    /// Stream: read frames as JSON lines on stdin, write one estimate per
+    /// line on stdout (README, "Streaming"); needs --prior LAT,LON or
+    /// --uniform.
+    #[arg(long, conflicts_with_all = ["sequence", "kitti", "city", "prior_offset", "clouds"])]
+    stream: bool,
+    /// With --stream: `all` frames in order, or only the `newest` waiting
+    /// one (the others predicted through), for a camera faster than the
+    /// localizer.
+    #[arg(long, default_value = "all", requires = "stream")]
+    queue: crate::stream::Queue,
+}
+
+/// `localize --stream`: the model, database and prior as for a batch run,
+/// then frames from stdin until it ends.
+fn run_stream(a: LocalizeArgs) -> Result<()> {
+    let model = load_model(&a.model)?;
+    let config = a.filter.config_for(&model, &a.drive)?;
+    let db = Database::open(&a.db)?;
+    db.check_model(&model)?;
+    let grid = *db.grid();
+    let prior = a.prior.initialization(&grid, None)?;
+    let mut loc = Localizer::new(&model, &db, &config, prior)?;
+    eprintln!(
+        "streaming: one JSON frame per line on stdin, one estimate per line on stdout (queue: {:?})",
+        a.queue
+    );
+    let stdin = std::io::BufReader::new(std::io::stdin());
+    let mut stdout = std::io::stdout().lock();
+    let r = crate::stream::run(&mut loc, grid.tile_side(), stdin, &mut stdout, a.queue)?;
+    eprintln!(
+        "stream ended: {} estimates, {} error objects, {} frames predicted through",
+        r.estimates, r.errors, r.skipped
+    );
+    Ok(())
 }
 
 fn read_image(path: &Path) -> Result<RgbImage> {
@@ -273,22 +454,22 @@ fn read_image(path: &Path) -> Result<RgbImage> {
 }
 
 /// Frames from an image-sequence CSV, in the database grid's frame.
-fn sequence_frames(csv: &Path, grid: &TileGrid) -> Result<Vec<(PathBuf, FrameInput)>> {
+fn sequence_frames(
+    csv: &Path,
+    grid: &TileGrid,
+    compass: Compass,
+) -> Result<Vec<(PathBuf, FrameInput)>> {
     let rows = rewag_data::sequence::read(csv)?;
     rows.iter()
         .map(|r| {
-            let heading = r.heading_deg.with_context(|| {
-                format!(
-                    "{}:{}: `heading` is needed to localize",
-                    csv.display(),
-                    r.line
-                )
-            })?;
+            let at = || format!("{}:{}", csv.display(), r.line);
+            if compass == Compass::Trusted && r.heading_deg.is_none() {
+                bail!("{}: `heading` is needed to localize (or give --no-compass)", at());
+            }
             let odometry = r.odometry.with_context(|| {
                 format!(
-                    "{}:{}: `odom_east`/`odom_north` are needed to localize",
-                    csv.display(),
-                    r.line
+                    "{}: odometry (`odom_east`/`odom_north` or `odom_forward`/`odom_left`/`odom_yaw`) is needed to localize",
+                    at()
                 )
             })?;
             Ok((
@@ -297,7 +478,10 @@ fn sequence_frames(csv: &Path, grid: &TileGrid) -> Result<Vec<(PathBuf, FrameInp
                     image: RgbImage::new(1, 1),
                     time: r.timestamp,
                     odometry,
-                    heading: heading.to_radians(),
+                    heading: (compass != Compass::Absent)
+                        .then_some(r.heading_deg)
+                        .flatten()
+                        .map(f64::to_radians),
                     truth: Some(grid.frame().to_enu(r.position)),
                 },
             ))
@@ -306,7 +490,12 @@ fn sequence_frames(csv: &Path, grid: &TileGrid) -> Result<Vec<(PathBuf, FrameInp
 }
 
 /// Frames of a KITTI raw drive, in the database grid's frame.
-fn kitti_frames(dir: &Path, grid: &TileGrid) -> Result<Vec<(PathBuf, FrameInput)>> {
+fn kitti_frames(
+    dir: &Path,
+    grid: &TileGrid,
+    compass: Compass,
+    form: OdometryForm,
+) -> Result<Vec<(PathBuf, FrameInput)>> {
     let drive = rewag_data::kitti::read_drive(dir)?;
     Ok(drive
         .frames
@@ -318,8 +507,11 @@ fn kitti_frames(dir: &Path, grid: &TileGrid) -> Result<Vec<(PathBuf, FrameInput)
                 FrameInput {
                     image: RgbImage::new(1, 1),
                     time: f.time,
-                    odometry: f.odometry,
-                    heading: f.heading,
+                    odometry: match form {
+                        OdometryForm::Enu => Odometry::Enu(f.odometry),
+                        OdometryForm::Vehicle => Odometry::Vehicle(f.vehicle_odometry),
+                    },
+                    heading: (compass != Compass::Absent).then_some(f.heading),
                     truth: Some(grid.frame().to_enu(ll)),
                 },
             )
@@ -390,7 +582,7 @@ pub fn run_frames(
     let start = Instant::now();
     for k in 0..count {
         let f = frame(k)?;
-        let r = loc.step(&f);
+        let r = loc.step(&f)?;
         if !quiet && (k % 10 == 0 || k + 1 == count) {
             eprintln!(
                 "frame {:>4}/{count}  error {:>9}  spread {:>7.1} m  ESS {:>7.0}  {:.1} frames/s",
@@ -420,8 +612,8 @@ pub fn localize_and_write(
     map: Option<&RgbImage>,
     output: &OutputArgs,
 ) -> Result<(Vec<StepRecord>, Option<RunSummary>)> {
-    std::fs::create_dir_all(&output.out)
-        .with_context(|| format!("creating {}", output.out.display()))?;
+    let out = output.out.as_deref().context("--out is needed")?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let clouds: Vec<usize> = if output.clouds.is_empty() {
         vec![0, count / 4, count / 2, count.saturating_sub(1)]
     } else {
@@ -456,16 +648,13 @@ pub fn localize_and_write(
                 );
                 let img =
                     figures::particles(map, bounds, &shown, r.truth, r.estimate.mean, &caption);
-                save_figure(
-                    &output.out.join(format!("particles-{:04}.png", r.index)),
-                    &img,
-                )?;
+                save_figure(&out.join(format!("particles-{:04}.png", r.index)), &img)?;
             }
             Ok(())
         },
         false,
     )?;
-    let o = &output.out;
+    let o = out;
     let write = |name: &str, text: String| -> Result<()> {
         write_atomic(&o.join(name), text.as_bytes())
             .with_context(|| format!("writing {}", o.join(name).display()))
@@ -505,10 +694,14 @@ pub fn localize_and_write(
 }
 
 pub fn run(a: LocalizeArgs) -> Result<()> {
-    a.filter.config(None)?;
-    crate::args::writable_folder(&a.output.out)?;
+    a.filter.config(None, &a.drive)?;
+    if a.stream {
+        return run_stream(a);
+    }
+    let out = a.output.out.clone().context("--out is needed")?;
+    crate::args::writable_folder(&out)?;
     let model = load_model(&a.model)?;
-    let config = a.filter.config_for(&model)?;
+    let config = a.filter.config_for(&model, &a.drive)?;
     let db = Database::open(&a.db)?;
     db.check_model(&model)?;
     if !db.meta().blank.is_empty() {
@@ -544,14 +737,19 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
             &config,
             prior,
             drive.frames.len(),
-            |k| Ok(a.drive.frame(city, &drive, k, &model)),
+            |k| Ok(a.drive.frame(city, &drive, k, &model, &config)),
             Some(&map),
             &a.output,
         )?
     } else {
         let frames = match (&a.sequence, &a.kitti) {
-            (Some(csv), None) => sequence_frames(csv, &grid)?,
-            (None, Some(dir)) => kitti_frames(dir, &grid)?,
+            (Some(csv), None) => sequence_frames(csv, &grid, config.compass)?,
+            (None, Some(dir)) => kitti_frames(
+                dir,
+                &grid,
+                config.compass,
+                OdometryForm::resolve(a.drive.odometry, config.compass),
+            )?,
             _ => bail!(
                 "give the frames: --city SEED (synthetic drive), --sequence CSV or --kitti DIR"
             ),
@@ -590,6 +788,6 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
         "{}",
         output::Latency::of(&steps).line(config.filter.particles)
     );
-    println!("wrote {}", a.output.out.display());
+    println!("wrote {}", out.display());
     Ok(())
 }

@@ -12,6 +12,7 @@ mod eval;
 mod grid;
 mod localize;
 mod source;
+mod stream;
 mod train;
 mod world;
 

@@ -47,6 +47,10 @@ pub struct WorldArgs {
     /// Also export the drive as an image sequence + CSV to OUT/sequence.
     #[arg(long)]
     sequence: bool,
+    /// Write the sequence's odometry in the vehicle's axes (odom_forward,
+    /// odom_left, odom_yaw) instead of east and north.
+    #[arg(long, requires = "sequence")]
+    vehicle_odometry: bool,
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
@@ -189,6 +193,7 @@ pub fn run(a: WorldArgs) -> Result<()> {
             &a.out.join("sequence"),
             &SequenceOptions {
                 condition: a.condition,
+                vehicle_odometry: a.vehicle_odometry,
                 ..SequenceOptions::default()
             },
         )?;

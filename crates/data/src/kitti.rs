@@ -9,7 +9,7 @@
 
 use crate::error::{lines, number, read_text, DataError};
 use rewag_geo::heading::azimuth_from_math_angle;
-use rewag_geo::{Enu, LatLon, LocalFrame};
+use rewag_geo::{Enu, LatLon, LocalFrame, VehicleMotion};
 use std::path::{Path, PathBuf};
 
 /// The 30 oxts fields, in order.
@@ -127,8 +127,13 @@ pub struct KittiFrame {
     pub position: Enu,
     /// Vehicle azimuth, radians.
     pub heading: f64,
-    /// Displacement since the previous frame (zero first), metres.
+    /// Displacement since the previous frame (zero first), metres: the
+    /// difference of the GPS/INS positions.
     pub odometry: Enu,
+    /// The motion since the previous frame in the vehicle's axes, from the
+    /// oxts velocities (`vf`, `vl`, `wu`) alone, as wheel or visual
+    /// odometry would give it: see [`vehicle_motion`].
+    pub vehicle_odometry: VehicleMotion,
     pub image: PathBuf,
 }
 
@@ -175,6 +180,11 @@ pub fn read_drive(drive: &Path) -> Result<KittiDrive, DataError> {
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
+        let vehicle_odometry = frames
+            .last()
+            .map_or(VehicleMotion::default(), |p: &KittiFrame| {
+                vehicle_motion(&p.oxts, &oxts, times[i] - p.time)
+            });
         frames.push(KittiFrame {
             index: i,
             time: times[i],
@@ -182,6 +192,7 @@ pub fn read_drive(drive: &Path) -> Result<KittiDrive, DataError> {
             position,
             heading: oxts.heading(),
             odometry,
+            vehicle_odometry,
             image: drive
                 .join("image_02")
                 .join("data")
@@ -192,6 +203,21 @@ pub fn read_drive(drive: &Path) -> Result<KittiDrive, DataError> {
         frame: origin.expect("at least one frame"),
         frames,
     })
+}
+
+/// The relative pose between two oxts records `dt` seconds apart from
+/// their velocities: forward (`vf`), leftward (`vl`) and yaw rate (`wu`,
+/// counter-clockwise) averaged over the interval, the arc's chord turned by
+/// half the yaw into the first record's axes.
+pub fn vehicle_motion(from: &Oxts, to: &Oxts, dt: f64) -> VehicleMotion {
+    let mean = |k: usize| 0.5 * (from.values[k] + to.values[k]) * dt;
+    let (f, l, yaw) = (mean(8), mean(9), mean(22));
+    let (s, c) = (0.5 * yaw).sin_cos();
+    VehicleMotion {
+        forward: f * c - l * s,
+        left: f * s + l * c,
+        yaw,
+    }
 }
 
 /// Focal length and principal point (pixels) of a rectified camera from
@@ -218,6 +244,20 @@ pub fn read_intrinsics(calib: &Path, camera: u8) -> Result<(f64, f64), DataError
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn velocities_on_an_arc_give_its_chord() {
+        // 10 m/s turning left at 0.2 rad/s for 1 s: an arc of radius 50 m
+        // through 0.2 rad, whose chord is 2·50·sin 0.1 = 9.9833 m at 0.1 rad
+        // left of the first heading: (9.9335, 0.99667) m.
+        let mut o = parse_oxts(&format!("42.0 -71.0{}", " 0".repeat(28)), Path::new("x")).unwrap();
+        o.values[8] = 10.0;
+        o.values[22] = 0.2;
+        let m = vehicle_motion(&o, &o, 1.0);
+        assert!((m.forward - 9.9335).abs() < 0.02, "{m:?}");
+        assert!((m.left - 0.99667).abs() < 0.002, "{m:?}");
+        assert!((m.yaw - 0.2).abs() < 1e-12);
+    }
 
     #[test]
     fn oxts_and_timestamps() {

@@ -2,12 +2,15 @@
 //! paper's Boston set takes (see the README for the format).
 //!
 //! Columns by header name: `timestamp`, `image`, `lat`, `lon` required;
-//! `heading` (camera heading, degrees clockwise from north) and
-//! `odom_east`, `odom_north` (metres since the previous row) optional and
-//! may be empty.
+//! `heading` (camera heading, degrees clockwise from north) optional and
+//! may be empty; odometry, optional, either as `odom_east`, `odom_north`
+//! (metres on the map since the previous row) or as `odom_forward`,
+//! `odom_left`, `odom_yaw` (metres in the vehicle's axes at the previous
+//! row, and the heading change in degrees, a left turn positive: the
+//! relative pose wheel encoders and visual odometry give).
 
 use crate::error::{lines, number, read_text, DataError};
-use rewag_geo::{Enu, LatLon};
+use rewag_geo::{Enu, LatLon, Odometry, VehicleMotion};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -18,7 +21,7 @@ pub struct SequenceRow {
     pub image: PathBuf,
     pub position: LatLon,
     pub heading_deg: Option<f64>,
-    pub odometry: Option<Enu>,
+    pub odometry: Option<Odometry>,
 }
 
 /// Reads `sequence.csv` (or any CSV of that form) and checks that every
@@ -69,11 +72,26 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<SequenceRow>, DataError> {
         need("lon")?,
     );
     let (ch, ce, cn) = (col("heading"), col("odom_east"), col("odom_north"));
+    let (cf, cl, cy) = (col("odom_forward"), col("odom_left"), col("odom_yaw"));
     if ce.is_some() != cn.is_some() {
         return Err(DataError::line(
             path,
             hline,
             "odom_east and odom_north come together",
+        ));
+    }
+    if !(cf.is_some() == cl.is_some() && cl.is_some() == cy.is_some()) {
+        return Err(DataError::line(
+            path,
+            hline,
+            "odom_forward, odom_left and odom_yaw come together",
+        ));
+    }
+    if ce.is_some() && cf.is_some() {
+        return Err(DataError::line(
+            path,
+            hline,
+            "give the odometry once: odom_east/odom_north or odom_forward/odom_left/odom_yaw",
         ));
     }
     let dir = path.parent().unwrap_or(Path::new("."));
@@ -100,8 +118,8 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<SequenceRow>, DataError> {
         if v[ci].is_empty() {
             return Err(DataError::field(path, n, "image", "empty"));
         }
-        let odometry = match (opt(ce, "odom_east")?, opt(cn, "odom_north")?) {
-            (Some(e), Some(nn)) => Some(Enu::new(e, nn)),
+        let enu = match (opt(ce, "odom_east")?, opt(cn, "odom_north")?) {
+            (Some(e), Some(nn)) => Some(Odometry::Enu(Enu::new(e, nn))),
             (None, None) => None,
             _ => {
                 return Err(DataError::field(
@@ -112,6 +130,27 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<SequenceRow>, DataError> {
                 ))
             }
         };
+        let vehicle = match (
+            opt(cf, "odom_forward")?,
+            opt(cl, "odom_left")?,
+            opt(cy, "odom_yaw")?,
+        ) {
+            (Some(forward), Some(left), Some(yaw)) => Some(Odometry::Vehicle(VehicleMotion {
+                forward,
+                left,
+                yaw: yaw.to_radians(),
+            })),
+            (None, None, None) => None,
+            _ => {
+                return Err(DataError::field(
+                    path,
+                    n,
+                    "odom_forward/odom_left/odom_yaw",
+                    "give all three or none",
+                ))
+            }
+        };
+        let odometry = enu.or(vehicle);
         out.push(SequenceRow {
             line: n,
             timestamp: number(path, n, "timestamp", v[ct])?,
@@ -161,6 +200,45 @@ mod tests {
             .to_string();
         assert!(e.contains("lat/lon"), "{e}");
         assert!(parse("", p).is_err());
+    }
+
+    #[test]
+    fn vehicle_frame_odometry_in_degrees() {
+        let p = Path::new("/data/run/sequence.csv");
+        let rows = parse(
+            "timestamp,image,lat,lon,heading,odom_forward,odom_left,odom_yaw\n\
+             0,a.png,42.36,-71.06,,0,0,0\n\
+             1,b.png,42.37,-71.06,,9.5,-0.25,90\n\
+             2,c.png,42.37,-71.06,,,,\n",
+            p,
+        )
+        .unwrap();
+        match rows[1].odometry {
+            Some(Odometry::Vehicle(m)) => {
+                assert_eq!((m.forward, m.left), (9.5, -0.25));
+                assert!((m.yaw - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+            }
+            o => panic!("{o:?}"),
+        }
+        assert_eq!(rows[2].odometry, None);
+        let e = parse(
+            "timestamp,image,lat,lon,odom_forward,odom_left,odom_yaw\n0,a.png,42.36,-71.06,1,,3\n",
+            p,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains(":2") && e.contains("all three"), "{e}");
+        let e = parse("timestamp,image,lat,lon,odom_forward,odom_yaw\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("come together"), "{e}");
+        let e = parse(
+            "timestamp,image,lat,lon,odom_east,odom_north,odom_forward,odom_left,odom_yaw\n",
+            p,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("once"), "{e}");
     }
 
     #[test]

@@ -6,7 +6,7 @@ use rewag_data::sources::{SatelliteSource, VigorTiles, XyzTiles};
 use rewag_data::vigor::{Part, Protocol, Vigor};
 use rewag_data::{kitti, sequence};
 use rewag_geo::mercator::{metres_per_pixel, XyzTile};
-use rewag_geo::{Enu, TileGrid};
+use rewag_geo::{Enu, Odometry, TileGrid};
 use rewag_world::export::{self, save_png, SequenceOptions, VigorOptions};
 use rewag_world::{City, CityConfig, Condition, DriveConfig, OverheadView, Style};
 
@@ -84,33 +84,59 @@ fn vigor_export_round_trips_every_label_within_a_pixel() {
 }
 
 #[test]
-fn sequence_export_round_trips_every_row() {
+fn sequence_export_round_trips_every_row_in_both_odometry_forms() {
     let c = city();
     let drive = c
         .drive(DriveConfig {
-            frames: 8,
+            frames: 12,
+            turn_probability: 0.8,
             ..DriveConfig::default()
         })
         .unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    export::sequence(
-        &c,
-        &drive,
-        dir.path(),
-        &SequenceOptions {
-            size: (32, 16),
-            condition: Condition::Overcast,
-            ..SequenceOptions::default()
-        },
-    )
-    .unwrap();
-    let rows = sequence::read(&dir.path().join("sequence.csv")).unwrap();
-    assert_eq!(rows.len(), 8);
-    for (r, f) in rows.iter().zip(&drive.frames) {
-        assert!(c.frame().to_enu(r.position).distance(f.truth.position) < 0.01);
-        assert!(r.image.exists());
-        let o = r.odometry.unwrap();
-        assert!((o.x - f.odometry.x).abs() < 1e-3 && (o.y - f.odometry.y).abs() < 1e-3);
+    let turns = drive
+        .frames
+        .iter()
+        .filter(|f| f.vehicle_odometry.yaw.abs() > 1.0)
+        .count();
+    assert!(turns > 0, "the drive should turn at least once");
+    for vehicle in [false, true] {
+        let dir = tempfile::tempdir().unwrap();
+        export::sequence(
+            &c,
+            &drive,
+            dir.path(),
+            &SequenceOptions {
+                size: (32, 16),
+                condition: Condition::Overcast,
+                vehicle_odometry: vehicle,
+                ..SequenceOptions::default()
+            },
+        )
+        .unwrap();
+        let rows = sequence::read(&dir.path().join("sequence.csv")).unwrap();
+        assert_eq!(rows.len(), 12);
+        for (r, f) in rows.iter().zip(&drive.frames) {
+            assert!(c.frame().to_enu(r.position).distance(f.truth.position) < 0.01);
+            assert!(r.image.exists());
+            match (vehicle, r.odometry.unwrap()) {
+                (false, Odometry::Enu(o)) => {
+                    assert!((o.x - f.odometry.x).abs() < 1e-3 && (o.y - f.odometry.y).abs() < 1e-3)
+                }
+                (true, Odometry::Vehicle(m)) => {
+                    let v = f.vehicle_odometry;
+                    assert!((m.forward - v.forward).abs() < 1e-3, "{m:?} {v:?}");
+                    assert!((m.left - v.left).abs() < 1e-3, "{m:?} {v:?}");
+                    assert!((m.yaw - v.yaw).abs() < 1e-5, "{m:?} {v:?}");
+                }
+                (_, o) => panic!("{o:?} read back from a vehicle={vehicle} export"),
+            }
+        }
+        // Vehicle odometry, chained from the first pose along the true
+        // headings, rebuilds the (noisy) ENU odometry's path.
+        for w in drive.frames.windows(2) {
+            let d = w[1].vehicle_odometry.displacement(w[0].truth.heading);
+            assert!(d.distance(w[1].odometry) < 1e-9);
+        }
     }
 }
 
@@ -130,12 +156,11 @@ fn write_kitti(c: &City, drive: &rewag_world::Drive, root: &std::path::Path) {
             "0".into(),
             format!("{yaw:.12}"),
         ];
-        v.extend((6..30).map(|k| {
-            if k >= 25 {
-                "4".to_string()
-            } else {
-                "0.0".to_string()
-            }
+        // The drive's speed forward (vf); no sideways motion or yaw rate.
+        v.extend((6..30).map(|k| match k {
+            8 => format!("{:.3}", drive.config.speed),
+            25.. => "4".to_string(),
+            _ => "0.0".to_string(),
         }));
         std::fs::write(oxts.join(format!("{:010}.txt", f.index)), v.join(" ")).unwrap();
         let s = f.time;
@@ -169,6 +194,19 @@ fn kitti_oxts_round_trip_every_pose_within_a_centimetre() {
         assert!(kf.position.distance(truth) < 0.01);
         assert!(rewag_geo::heading::diff_rad(kf.heading, f.truth.heading).abs() < 1e-9);
         assert!((kf.time - (12.0 * 3600.0 + f.time)).abs() < 1e-6);
+    }
+    // Vehicle odometry from the velocities: on the straights, the spacing
+    // straight ahead.
+    let straights: Vec<_> = k
+        .frames
+        .windows(2)
+        .filter(|w| rewag_geo::heading::diff_rad(w[0].heading, w[1].heading).abs() < 1e-9)
+        .map(|w| w[1].vehicle_odometry)
+        .collect();
+    assert!(straights.len() > 10);
+    for m in straights {
+        assert!((m.forward - drive.config.spacing).abs() < 1e-3, "{m:?}");
+        assert!(m.left.abs() < 1e-9 && m.yaw.abs() < 1e-9, "{m:?}");
     }
     assert!(k.frames[0].position.distance(Enu::new(0.0, 0.0)) < 1e-6 && first.x.is_finite());
     // A missing timestamp line is a clear error naming the file.

@@ -9,6 +9,10 @@
 //! the same 60 m tiles centred every 30 m (four times the tiles, overlapping
 //! by half: `TileGrid::with_stride`).
 //!
+//! `shortcut/per-particle-headings` and `whole-step/no-compass` are the
+//! same with a heading per particle (`--no-compass`): each particle's pose
+//! encoding takes its own sine and cosine.
+//!
 //! `reference/copy-particles` copies the particle state once: the memory
 //! floor the README's ratios are taken against.
 
@@ -20,8 +24,8 @@ use rewag_filter::{
     FilterConfig, Initialization, MeasurementModel, ParticleFilter, SimilarityLikelihood,
     SimilarityModel,
 };
-use rewag_geo::{Enu, TileGrid};
-use rewag_localize::{Buffers, FrameInput, Localizer, LocalizerConfig, TileMeasurement};
+use rewag_geo::{Enu, Odometry, TileGrid, VehicleMotion};
+use rewag_localize::{Buffers, Compass, FrameInput, Localizer, LocalizerConfig, TileMeasurement};
 use rewag_net::Model;
 use rewag_world::{Camera, City, CityConfig, Condition, Style};
 use std::hint::black_box;
@@ -91,7 +95,7 @@ fn bench_frame(c: &mut Criterion) {
                 let mut m = TileMeasurement::new(
                     db,
                     &scorer,
-                    0.3,
+                    Some(0.3),
                     SimilarityModel::Gaussian { sigma: 0.1 },
                     &mut buffers,
                 );
@@ -100,17 +104,37 @@ fn bench_frame(c: &mut Criterion) {
             })
         });
     }
+    // Without a compass every particle is scored at its own heading.
+    let mut own = particles.clone();
+    own.heading = Some(
+        (0..PARTICLES)
+            .map(|i| (i as f64 * 0.618).rem_euclid(std::f64::consts::TAU))
+            .collect(),
+    );
+    group.bench_function("shortcut/per-particle-headings", |b| {
+        b.iter(|| {
+            let mut m = TileMeasurement::new(
+                &db,
+                &scorer,
+                None,
+                SimilarityModel::Gaussian { sigma: 0.1 },
+                &mut buffers,
+            );
+            m.log_likelihoods(&own, &mut out);
+            black_box(&out);
+        })
+    });
     // The filter bench scores the plain database's similarities.
     TileMeasurement::new(
         &db,
         &scorer,
-        0.3,
+        Some(0.3),
         SimilarityModel::Gaussian { sigma: 0.1 },
         &mut buffers,
     )
     .log_likelihoods(&particles, &mut out);
     let sims = buffers.similarities.clone();
-    let mut pf = ParticleFilter::new(config.filter.clone(), prior).unwrap();
+    let mut pf = ParticleFilter::new(config.filter.clone(), prior.clone()).unwrap();
     group.bench_function("filter", |b| {
         b.iter(|| {
             pf.predict(Enu::new(20.0, 5.0), 0.0);
@@ -124,11 +148,30 @@ fn bench_frame(c: &mut Criterion) {
     let frame = FrameInput {
         image: image.clone(),
         time: 0.0,
-        odometry: Enu::new(20.0, 5.0),
-        heading: 0.3,
+        odometry: Odometry::Enu(Enu::new(20.0, 5.0)),
+        heading: Some(0.3),
         truth: None,
     };
-    group.bench_function("whole-step", |b| b.iter(|| black_box(loc.step(&frame))));
+    group.bench_function("whole-step", |b| {
+        b.iter(|| black_box(loc.step(&frame).unwrap()))
+    });
+    let no_compass = LocalizerConfig {
+        compass: Compass::Absent,
+        ..config.clone()
+    };
+    let mut loc_nc = Localizer::new(&model, &db, &no_compass, prior.clone()).unwrap();
+    let frame_nc = FrameInput {
+        odometry: Odometry::Vehicle(VehicleMotion {
+            forward: 20.0,
+            left: 0.0,
+            yaw: 0.05,
+        }),
+        heading: None,
+        ..frame.clone()
+    };
+    group.bench_function("whole-step/no-compass", |b| {
+        b.iter(|| black_box(loc_nc.step(&frame_nc).unwrap()))
+    });
     group.bench_function("reference/copy-particles", |b| {
         b.iter(|| black_box(particles.clone()))
     });

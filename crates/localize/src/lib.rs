@@ -11,5 +11,5 @@ mod measurement;
 pub mod output;
 
 pub use localizer::LocalizeError;
-pub use localizer::{FrameInput, Localizer, LocalizerConfig, StepRecord, Timing};
+pub use localizer::{Compass, FrameInput, Localizer, LocalizerConfig, StepRecord, Timing};
 pub use measurement::{no_information, Buffers, TileMeasurement};

@@ -5,10 +5,10 @@ use crate::measurement::{Buffers, TileMeasurement};
 use image::RgbImage;
 use rewag_db::{Database, DbError};
 use rewag_filter::{
-    Estimate, FilterConfig, FilterError, Initialization, ParticleFilter, Particles, RecoveryReason,
-    SimilarityModel,
+    Estimate, FilterConfig, FilterError, HeadingPrior, Initialization, ParticleFilter, Particles,
+    RecoveryReason, SimilarityModel,
 };
-use rewag_geo::{Enu, LatLon};
+use rewag_geo::{Enu, LatLon, Odometry};
 use rewag_net::shortcut::FrameScorer;
 use rewag_net::{preprocess, Model};
 use serde::{Deserialize, Serialize};
@@ -20,6 +20,35 @@ pub struct LocalizerConfig {
     pub filter: FilterConfig,
     /// Similarity → likelihood (paper: Gaussian, σ = 0.1).
     pub similarity: SimilarityModel,
+    /// How far the frames' compass headings are believed.
+    pub compass: Compass,
+    /// Camera yaw relative to the vehicle, radians clockwise: turns
+    /// odometry in the vehicle's axes into the camera heading's.
+    pub mount_yaw: f64,
+}
+
+/// What the localizer makes of the frames' compass headings.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum Compass {
+    /// The compass heading is the camera's heading, shared by every
+    /// particle (the paper: a compass within a few degrees).
+    #[default]
+    Trusted,
+    /// A poor compass (a magnetometer near steel and motors): each particle
+    /// carries its own heading, and a frame's compass heading is one more
+    /// likelihood term on it, von Mises with this σ (radians).
+    Noisy { sigma: f64 },
+    /// No compass: each particle carries its own heading, moved by the
+    /// odometry's yaw and weighed by the images alone.
+    Absent,
+}
+
+impl Compass {
+    /// Whether each particle carries its own heading.
+    pub fn per_particle(&self) -> bool {
+        !matches!(self, Self::Trusted)
+    }
 }
 
 impl LocalizerConfig {
@@ -27,7 +56,30 @@ impl LocalizerConfig {
     /// check before building a database.
     pub fn validate(&self) -> Result<(), FilterError> {
         self.filter.validate()?;
-        self.similarity.validate()
+        self.similarity.validate()?;
+        if let Compass::Noisy { sigma } = self.compass {
+            if !(sigma.is_finite() && sigma > 0.0) {
+                return Err(FilterError::Config {
+                    field: "compass.sigma",
+                    why: format!("{sigma} is not a positive number"),
+                });
+            }
+        }
+        if !self.mount_yaw.is_finite() {
+            return Err(FilterError::Config {
+                field: "mount_yaw",
+                why: format!("{} is not finite", self.mount_yaw),
+            });
+        }
+        if self.filter.heading.is_some() && !self.compass.per_particle() {
+            return Err(FilterError::Config {
+                field: "filter.heading",
+                why: "particles carry their own headings only when the compass is not trusted \
+                      (compass: noisy or absent)"
+                    .into(),
+            });
+        }
+        Ok(())
     }
 }
 
@@ -37,6 +89,10 @@ pub enum LocalizeError {
     Db(#[from] DbError),
     #[error(transparent)]
     Filter(#[from] FilterError),
+    /// A frame the localizer cannot use as given (no heading where the
+    /// compass is trusted, odometry that presumes a heading without one).
+    #[error("frame {index}: {why}")]
+    Frame { index: usize, why: String },
 }
 
 /// One camera frame, in the database grid's local frame.
@@ -45,10 +101,11 @@ pub struct FrameInput {
     pub image: RgbImage,
     /// Seconds since the start.
     pub time: f64,
-    /// Displacement since the previous frame (odometry), ENU metres.
-    pub odometry: Enu,
-    /// Camera heading, radians clockwise from north (compass + mount yaw).
-    pub heading: f64,
+    /// Motion since the previous frame (ignored on the first).
+    pub odometry: Odometry,
+    /// Camera heading from the compass, radians clockwise from north
+    /// (compass + mount yaw); needed when the compass is trusted.
+    pub heading: Option<f64>,
     /// The true position, when known (for errors and figures).
     pub truth: Option<Enu>,
 }
@@ -95,7 +152,7 @@ pub struct StepRecord {
 /// use rewag_data::sources::CitySource;
 /// use rewag_db::{build, BuildOptions};
 /// use rewag_filter::{FilterConfig, Initialization};
-/// use rewag_geo::{Enu, SearchArea, TileGrid};
+/// use rewag_geo::{Enu, Odometry, SearchArea, TileGrid};
 /// use rewag_localize::{FrameInput, Localizer, LocalizerConfig};
 /// use rewag_net::{Model, NetConfig};
 /// use rewag_world::{Camera, City, CityConfig, Condition, Style};
@@ -120,11 +177,11 @@ pub struct StepRecord {
 ///     let frame = FrameInput {
 ///         image: city.view(&Camera::street(at, east, 90.0, 32, 16), Condition::Sunny),
 ///         time: k as f64,
-///         odometry: Enu::new(if k == 0 { 0.0 } else { 10.0 }, 0.0),
-///         heading: east,
+///         odometry: Odometry::Enu(Enu::new(10.0, 0.0)),
+///         heading: Some(east),
 ///         truth: None,
 ///     };
-///     let step = localizer.step(&frame);
+///     let step = localizer.step(&frame)?;
 ///     println!("frame {}: {:.1} m E, {:.1} m N, spread {:.0} m", step.index, step.estimate.mean.x, step.estimate.mean.y, step.estimate.spread);
 ///     assert!(step.estimate.spread.is_finite());
 /// }
@@ -135,8 +192,13 @@ pub struct Localizer<'a> {
     db: &'a Database,
     filter: ParticleFilter,
     similarity: SimilarityModel,
+    compass: Compass,
+    mount_yaw: f64,
     buffers: Buffers,
-    steps: usize,
+    /// Frames seen, measured or only predicted through.
+    frames: usize,
+    /// The previous frame's compass camera heading.
+    last_heading: Option<f64>,
 }
 
 impl<'a> Localizer<'a> {
@@ -151,16 +213,72 @@ impl<'a> Localizer<'a> {
         config.validate()?;
         db.check_model(model)?;
         let (min, max) = db.grid().bounds();
-        let filter = ParticleFilter::new(config.filter.clone(), prior)?
+        let mut filter_config = config.filter.clone();
+        if config.compass.per_particle() && filter_config.heading.is_none() {
+            filter_config.heading = Some(HeadingPrior::Uniform);
+        }
+        let filter = ParticleFilter::new(filter_config, prior)?
             .with_recovery_source(Initialization::Uniform { min, max })?;
         Ok(Self {
             model,
             db,
             filter,
             similarity: config.similarity,
+            compass: config.compass,
+            mount_yaw: config.mount_yaw,
             buffers: Buffers::default(),
-            steps: 0,
+            frames: 0,
+            last_heading: None,
         })
+    }
+
+    /// Frames seen so far (measured or only predicted through).
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    /// The motion update alone, for a frame whose image is missing or was
+    /// skipped: the filter moves by the frame's odometry and keeps its
+    /// compass heading for the next. The first frame's odometry (from
+    /// before the start) is ignored.
+    pub fn predict(
+        &mut self,
+        odometry: Odometry,
+        heading: Option<f64>,
+    ) -> Result<(), LocalizeError> {
+        let index = self.frames;
+        let err = |why: String| LocalizeError::Frame { index, why };
+        if index > 0 {
+            match odometry {
+                Odometry::Enu(d) if self.compass.per_particle() => {
+                    return Err(err(format!(
+                        "odometry east/north ({:.1}, {:.1} m) presumes a heading, and the compass \
+                         is not trusted: give it in the vehicle's axes (forward, left, yaw)",
+                        d.x, d.y
+                    )));
+                }
+                Odometry::Enu(d) => self.filter.predict(d, 0.0),
+                Odometry::Vehicle(m) if self.compass.per_particle() => {
+                    self.filter.predict_vehicle(m, self.mount_yaw)?
+                }
+                Odometry::Vehicle(m) => {
+                    let camera =
+                        self.last_heading.ok_or_else(|| {
+                            err("odometry in the vehicle's axes needs the previous frame's compass \
+                             heading"
+                            .into())
+                        })?;
+                    if !m.is_finite() {
+                        return Err(err(format!("odometry {m:?} is not finite")));
+                    }
+                    self.filter
+                        .predict(m.displacement(camera - self.mount_yaw), 0.0);
+                }
+            }
+        }
+        self.last_heading = heading;
+        self.frames += 1;
+        Ok(())
     }
 
     pub fn particles(&self) -> &Particles {
@@ -179,22 +297,40 @@ impl<'a> Localizer<'a> {
         FrameScorer::new(self.model.pose_basis(&frame))
     }
 
-    pub fn step(&mut self, frame: &FrameInput) -> StepRecord {
+    /// One frame: predict with its odometry, weigh by its image.
+    pub fn step(&mut self, frame: &FrameInput) -> Result<StepRecord, LocalizeError> {
+        let index = self.frames;
+        let shared = match (self.compass, frame.heading) {
+            (Compass::Trusted, None) => {
+                return Err(LocalizeError::Frame {
+                    index,
+                    why: "no compass heading, and the compass is trusted (without one, \
+                          localize with no compass)"
+                        .into(),
+                })
+            }
+            (Compass::Trusted, Some(h)) => Some(h),
+            _ => None,
+        };
+        if let Some(h) = frame.heading.filter(|h| !h.is_finite()) {
+            return Err(LocalizeError::Frame {
+                index,
+                why: format!("compass heading {h} is not finite"),
+            });
+        }
         let t0 = Instant::now();
         let scorer = self.scorer(&frame.image);
         let backbone = t0.elapsed();
 
         let t1 = Instant::now();
-        if self.steps > 0 {
-            self.filter.predict(frame.odometry, 0.0);
-        }
-        let mut measurement = TileMeasurement::new(
-            self.db,
-            &scorer,
-            frame.heading,
-            self.similarity,
-            &mut self.buffers,
-        );
+        self.predict(frame.odometry, frame.heading)?;
+        let compass = match self.compass {
+            Compass::Noisy { sigma } => frame.heading.map(|h| (h, sigma)),
+            _ => None,
+        };
+        let mut measurement =
+            TileMeasurement::new(self.db, &scorer, shared, self.similarity, &mut self.buffers);
+        measurement.compass = compass;
         let report = self.filter.update(&mut measurement);
         let shortcut = measurement.shortcut;
         let estimate = self.filter.estimate();
@@ -207,7 +343,7 @@ impl<'a> Localizer<'a> {
         };
         let filter = t1.elapsed().saturating_sub(shortcut);
         let record = StepRecord {
-            index: self.steps,
+            index,
             time: frame.time,
             estimate,
             latlon: self.db.grid().frame().to_latlon(estimate.mean),
@@ -223,7 +359,6 @@ impl<'a> Localizer<'a> {
                 filter,
             },
         };
-        self.steps += 1;
-        record
+        Ok(record)
     }
 }

@@ -7,13 +7,17 @@ use rewag_filter::{MeasurementModel, Particles, SimilarityLikelihood, Similarity
 use rewag_net::shortcut::{similarities, FrameScorer, Headings, ParticlePoses, TileCache};
 use std::time::{Duration, Instant};
 
-/// One frame's measurement: the frame's scorer, the camera heading shared
-/// by all particles, and reusable buffers.
+/// One frame's measurement: the frame's scorer, the camera heading (shared
+/// by all particles, or each particle's own), and reusable buffers.
 pub struct TileMeasurement<'a> {
     pub db: &'a Database,
     pub scorer: &'a FrameScorer,
-    /// Camera heading, radians clockwise from north.
-    pub heading: f64,
+    /// Camera heading shared by every particle, radians clockwise from
+    /// north; `None`: each particle's own (`Particles::heading`).
+    pub heading: Option<f64>,
+    /// A compass reading believed only so far, (heading, σ) in radians: a
+    /// von Mises term on each particle's own heading.
+    pub compass: Option<(f64, f64)>,
     pub model: SimilarityModel,
     pub buffers: &'a mut Buffers,
     /// Time spent here (tile lookup and shortcut), for the latency split.
@@ -24,7 +28,7 @@ impl<'a> TileMeasurement<'a> {
     pub fn new(
         db: &'a Database,
         scorer: &'a FrameScorer,
-        heading: f64,
+        heading: Option<f64>,
         model: SimilarityModel,
         buffers: &'a mut Buffers,
     ) -> Self {
@@ -32,6 +36,7 @@ impl<'a> TileMeasurement<'a> {
             db,
             scorer,
             heading,
+            compass: None,
             model,
             buffers,
             shortcut: Duration::ZERO,
@@ -46,6 +51,8 @@ pub struct Buffers {
     pub tiles: Vec<Option<u32>>,
     pub offsets: Vec<[f32; 2]>,
     pub similarities: Vec<f32>,
+    /// Per-particle headings as the shortcut takes them.
+    pub headings: Vec<f32>,
     pub cache: TileCache,
 }
 
@@ -71,13 +78,22 @@ impl MeasurementModel for TileMeasurement<'_> {
             });
         let db = self.db;
         let tiles = move |t: u32| db.descriptor(t as usize);
+        let headings = match (self.heading, &particles.heading) {
+            (Some(h), _) => Headings::Shared(h as f32),
+            (None, Some(own)) => {
+                b.headings.clear();
+                b.headings.extend(own.iter().map(|&h| h as f32));
+                Headings::PerParticle(&b.headings)
+            }
+            (None, None) => panic!("no shared heading and no particle headings"),
+        };
         similarities(
             self.scorer,
             &tiles,
             &ParticlePoses {
                 tiles: &b.tiles,
                 offsets: &b.offsets,
-                headings: Headings::Shared(self.heading as f32),
+                headings,
             },
             &mut b.cache,
             &mut b.similarities,
@@ -108,6 +124,12 @@ impl MeasurementModel for TileMeasurement<'_> {
                     *l = flat;
                 }
             }
+        }
+        if let (Some((compass, sigma)), Some(own)) = (self.compass, &particles.heading) {
+            let k = 1.0 / (sigma * sigma);
+            out.par_iter_mut()
+                .zip(own.par_iter())
+                .for_each(|(l, &h)| *l += k * ((h - compass).cos() - 1.0));
         }
     }
 }

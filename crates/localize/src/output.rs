@@ -16,15 +16,18 @@ fn opt(v: Option<f64>) -> String {
 
 /// One row per frame: estimate (ENU and lat/lon), spread, ESS, error and
 /// particle RMSE (empty without truth), resampling, recovery, the tempering
-/// factor (empty when the measurement was not tempered) and timings.
+/// factor (empty when the measurement was not tempered), the particles'
+/// heading and its circular spread in degrees (empty when they share the
+/// compass's) and timings.
 pub fn csv(steps: &[StepRecord]) -> String {
     let mut s = String::from(
-        "step,time,east,north,lat,lon,spread,ess,error,particle_rmse,resampled,recovery,tempering,backbone_ms,shortcut_ms,filter_ms\n",
+        "step,time,east,north,lat,lon,spread,ess,error,particle_rmse,resampled,recovery,tempering,heading,heading_spread,backbone_ms,shortcut_ms,filter_ms\n",
     );
+    let deg = |v: Option<f64>| v.map_or(String::new(), |v| format!("{:.2}", v.to_degrees()));
     for r in steps {
         let _ = writeln!(
             s,
-            "{},{:.3},{:.3},{:.3},{:.8},{:.8},{:.3},{:.1},{},{},{},{},{},{:.3},{:.3},{:.3}",
+            "{},{:.3},{:.3},{:.3},{:.8},{:.8},{:.3},{:.1},{},{},{},{},{},{},{},{:.3},{:.3},{:.3}",
             r.index,
             r.time,
             r.estimate.mean.x,
@@ -39,6 +42,8 @@ pub fn csv(steps: &[StepRecord]) -> String {
             r.recovery
                 .map_or(String::new(), |r| format!("{r:?}").to_lowercase()),
             r.tempering.map_or(String::new(), |l| format!("{l:.6}")),
+            deg(r.estimate.heading),
+            deg(r.estimate.heading_spread),
             r.timing.backbone.as_secs_f64() * 1e3,
             r.timing.shortcut.as_secs_f64() * 1e3,
             r.timing.filter.as_secs_f64() * 1e3,

@@ -7,7 +7,7 @@ use burn::tensor::Device;
 use rewag_data::sources::CitySource;
 use rewag_db::{build, BuildOptions, Database};
 use rewag_filter::{FilterConfig, Initialization, MeasurementModel, Particles, SimilarityModel};
-use rewag_geo::{Enu, SearchArea, TileGrid};
+use rewag_geo::{Enu, Odometry, SearchArea, TileGrid};
 use rewag_localize::{output, Buffers, FrameInput, Localizer, LocalizerConfig, TileMeasurement};
 use rewag_net::{preprocess, Model, NetConfig};
 use rewag_world::{Camera, City, CityConfig, Condition, Style};
@@ -111,7 +111,7 @@ fn scored_at_tile_and_offset(city: &City, model: &Model, db: &Database, reach: f
     let mut m = TileMeasurement::new(
         db,
         &scorer,
-        heading,
+        Some(heading),
         SimilarityModel::Gaussian { sigma: 0.1 },
         &mut buffers,
     );
@@ -172,13 +172,16 @@ fn a_run_writes_a_consistent_track() {
             &Camera::street(p, std::f64::consts::FRAC_PI_2, 90.0, 32, 16),
             Condition::Sunny,
         );
-        steps.push(loc.step(&FrameInput {
-            image,
-            time: k as f64,
-            odometry: Enu::new(if k == 0 { 0.0 } else { 10.0 }, 0.0),
-            heading: std::f64::consts::FRAC_PI_2,
-            truth: Some(p),
-        }));
+        steps.push(
+            loc.step(&FrameInput {
+                image,
+                time: k as f64,
+                odometry: Odometry::Enu(Enu::new(10.0, 0.0)),
+                heading: Some(std::f64::consts::FRAC_PI_2),
+                truth: Some(p),
+            })
+            .unwrap(),
+        );
     }
     assert_eq!(
         steps.iter().map(|s| s.index).collect::<Vec<_>>(),
@@ -451,7 +454,7 @@ fn particles_in_tiles_without_imagery_get_no_information() {
         let mut m = TileMeasurement::new(
             &db,
             &scorer,
-            1.0,
+            Some(1.0),
             SimilarityModel::Gaussian { sigma: 0.1 },
             &mut buffers,
         );

@@ -4,7 +4,7 @@
 use crate::hash::{hash, Draw};
 use crate::layout::{intersect, Plan};
 use rewag_geo::heading::wrap_rad;
-use rewag_geo::Enu;
+use rewag_geo::{Enu, VehicleMotion};
 use serde::{Deserialize, Serialize};
 
 /// How to drive.
@@ -20,6 +20,10 @@ pub struct DriveConfig {
     pub odometry_sigma: f64,
     /// Compass noise, degrees (1% of a full turn by default).
     pub compass_sigma_deg: f64,
+    /// Noise of the odometry's yaw change per frame, degrees (the
+    /// vehicle-frame odometry; the ENU odometry takes its heading from the
+    /// truth).
+    pub yaw_sigma_deg: f64,
     /// Camera yaw relative to the vehicle, degrees clockwise (the paper's
     /// Boston camera: +30°).
     pub mount_yaw_deg: f64,
@@ -39,6 +43,7 @@ impl Default for DriveConfig {
             spacing: 30.0,
             odometry_sigma: 0.02,
             compass_sigma_deg: 3.6,
+            yaw_sigma_deg: 1.0,
             mount_yaw_deg: 0.0,
             start: None,
             turn_probability: 0.3,
@@ -65,6 +70,9 @@ pub struct Frame {
     pub camera_heading: f64,
     /// Noisy displacement since the previous frame, ENU metres (zero first).
     pub odometry: Enu,
+    /// The same motion in the vehicle's axes at the previous frame, with a
+    /// noisy yaw change (zero first): what wheels or visual odometry give.
+    pub vehicle_odometry: VehicleMotion,
     /// Noisy vehicle heading from the compass, radians.
     pub compass: f64,
 }
@@ -246,7 +254,9 @@ pub fn drive(plan: &Plan, config: DriveConfig) -> Result<Drive, DriveError> {
     }
 
     // Frames every `spacing` metres of arc length, in the right-hand lane.
-    let mut frames = Vec::with_capacity(config.frames);
+    let mut frames: Vec<Frame> = Vec::with_capacity(config.frames);
+    // Its own stream, so that adding it changed no other draw.
+    let mut yaw_noise = Draw::new(hash(plan.seed, 0x0079_6177, config.seed as i64, 0));
     let (mut seg, mut acc) = (0usize, 0.0f64);
     let mut prev: Option<Enu> = None;
     for i in 0..config.frames {
@@ -279,6 +289,17 @@ pub fn drive(plan: &Plan, config: DriveConfig) -> Result<Drive, DriveError> {
         };
         prev = Some(position);
         let compass = wrap_rad(psi + config.compass_sigma_deg.to_radians() * gauss(&mut d));
+        let vehicle_odometry = match frames.last() {
+            None => VehicleMotion::default(),
+            Some(p) => {
+                let h = p.truth.heading;
+                let v = VehicleMotion::between(Enu::new(0.0, 0.0), h, odometry, psi);
+                VehicleMotion {
+                    yaw: v.yaw + config.yaw_sigma_deg.to_radians() * gauss(&mut yaw_noise),
+                    ..v
+                }
+            }
+        };
         frames.push(Frame {
             index: i,
             time: target / config.speed.max(1e-6),
@@ -288,6 +309,7 @@ pub fn drive(plan: &Plan, config: DriveConfig) -> Result<Drive, DriveError> {
             },
             camera_heading: wrap_rad(psi + config.mount_yaw_deg.to_radians()),
             odometry,
+            vehicle_odometry,
             compass,
         });
     }

@@ -267,6 +267,9 @@ pub struct SequenceOptions {
     pub fov_deg: f64,
     pub size: (u32, u32),
     pub condition: Condition,
+    /// Write the odometry in the vehicle's axes (`odom_forward`,
+    /// `odom_left`, `odom_yaw`) instead of east and north.
+    pub vehicle_odometry: bool,
 }
 
 impl Default for SequenceOptions {
@@ -275,6 +278,7 @@ impl Default for SequenceOptions {
             fov_deg: 72.0,
             size: (320, 160),
             condition: Condition::Sunny,
+            vehicle_odometry: false,
         }
     }
 }
@@ -283,6 +287,12 @@ impl Default for SequenceOptions {
 /// degrees, odometry the displacement since the previous row in metres east
 /// and north.
 pub const SEQUENCE_HEADER: &str = "timestamp,image,lat,lon,heading,odom_east,odom_north";
+
+/// The header with odometry in the vehicle's axes: metres forward and to
+/// the left in the previous frame's axes, and the yaw change in degrees,
+/// a left turn positive.
+pub const SEQUENCE_HEADER_VEHICLE: &str =
+    "timestamp,image,lat,lon,heading,odom_forward,odom_left,odom_yaw";
 
 /// Exports the drive as `images/NNNNNN.png` plus `sequence.csv` under `root`.
 pub fn sequence(
@@ -294,7 +304,11 @@ pub fn sequence(
     let light = opts.condition.lighting();
     let mount = drive.config.mount_yaw_deg.to_radians();
     let mut ground = crate::GroundRenderer::default();
-    let mut csv = String::from(SEQUENCE_HEADER);
+    let mut csv = String::from(if opts.vehicle_odometry {
+        SEQUENCE_HEADER_VEHICLE
+    } else {
+        SEQUENCE_HEADER
+    });
     csv.push('\n');
     for f in &drive.frames {
         let cam = crate::Camera::street(
@@ -309,11 +323,24 @@ pub fn sequence(
         save_png(&root.join(&name), &img)?;
         let ll = city.frame().to_latlon(f.truth.position);
         let heading = rewag_geo::heading::wrap_deg((f.compass + mount).to_degrees());
-        writeln!(
+        write!(
             csv,
-            "{:.3},{},{:.9},{:.9},{:.3},{:.4},{:.4}",
-            f.time, name, ll.lat, ll.lon, heading, f.odometry.x, f.odometry.y
+            "{:.3},{name},{:.9},{:.9},{heading:.3},",
+            f.time, ll.lat, ll.lon
         )
+        .expect("string write");
+        let v = &f.vehicle_odometry;
+        if opts.vehicle_odometry {
+            writeln!(
+                csv,
+                "{:.4},{:.4},{:.4}",
+                v.forward,
+                v.left,
+                v.yaw.to_degrees()
+            )
+        } else {
+            writeln!(csv, "{:.4},{:.4}", f.odometry.x, f.odometry.y)
+        }
         .expect("string write");
     }
     write_atomic(&root.join("sequence.csv"), csv.as_bytes())?;

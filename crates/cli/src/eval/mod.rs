@@ -119,6 +119,18 @@ pub struct EvalArgs {
     /// particle within a quarter tile of its tile's centre).
     #[arg(long, value_name = "METRES")]
     tile_stride: Option<f64>,
+    /// Localize without a compass (vehicle-frame odometry, a heading per
+    /// particle; see `localize --no-compass`).
+    #[arg(long)]
+    no_compass: bool,
+    /// The drives' simulated compass noise, degrees (default 3.6); above 5°
+    /// the localizer weighs it as a likelihood instead of trusting it.
+    #[arg(long, conflicts_with = "no_compass", value_parser = crate::args::non_negative)]
+    compass_sigma: Option<f64>,
+    /// Heading noise per frame for particles with their own headings,
+    /// degrees (see `localize --heading-noise`).
+    #[arg(long, default_value_t = 1.0, value_parser = crate::args::non_negative)]
+    heading_noise: f64,
 }
 
 /// One experimental setting.
@@ -204,6 +216,9 @@ struct Evaluator {
     sigma_scale: f64,
     tempering_ess: Option<f64>,
     tile_stride: f64,
+    no_compass: bool,
+    compass_sigma: Option<f64>,
+    heading_noise: f64,
 }
 
 /// A city with the grid of all its tiles: where retrieval is measured (by
@@ -292,15 +307,16 @@ impl Evaluator {
         similarity_sigma: f64,
         multinomial: bool,
         seed: u64,
+        drive: &DriveArgs,
     ) -> Result<LocalizerConfig> {
         FilterArgs {
-            particles: self.particles,
-            similarity_sigma: Some(similarity_sigma),
             multinomial_every_step: multinomial,
             tempering_ess: self.tempering_ess,
-            seed,
+            no_compass: self.no_compass,
+            heading_noise: self.heading_noise,
+            ..FilterArgs::new(self.particles, Some(similarity_sigma), seed)
         }
-        .config(None)
+        .config(None, drive)
     }
 
     /// Mean over runs of one (scenario, model, filter) combination,
@@ -351,16 +367,12 @@ impl Evaluator {
             sigma
         };
         let mut rows = Vec::new();
+        // Final heading errors (degrees) of runs that estimate a heading.
+        let mut heading_errors: Vec<(f64, bool)> = Vec::new();
         for run in 0..self.runs {
             let drive_args = DriveArgs {
-                drive_seed: 1000 + run,
-                frames: s.frames,
-                spacing: 30.0,
-                fov: s.fov,
-                condition: s.condition,
-                mount_yaw: s.mount_yaw,
-                odometry_sigma: 0.02,
-                compass_sigma: 3.6,
+                compass_sigma: self.compass_sigma,
+                ..DriveArgs::synthetic(1000 + run, s.frames, s.fov, s.condition, s.mount_yaw)
             };
             let drive = drive_args.drive(&city)?;
             // The prior centre lies `prior_distance` from the true start, in
@@ -374,14 +386,14 @@ impl Evaluator {
                 ),
                 sigma: s.sigma,
             };
-            let config = self.filter(similarity_sigma, multinomial, run + 1)?;
+            let config = self.filter(similarity_sigma, multinomial, run + 1, &drive_args)?;
             let steps = run_frames(
                 model,
                 &db,
                 &config,
                 prior,
                 drive.frames.len(),
-                |k| Ok(drive_args.frame(&city, &drive, k, model)),
+                |k| Ok(drive_args.frame(&city, &drive, k, model, &config)),
                 |_, _| Ok(()),
                 true,
             )?;
@@ -390,7 +402,25 @@ impl Evaluator {
                 "{}",
                 output::table_row(&format!("{name}, drive {run}"), &summary)
             );
+            if let (Some(last), Some(f)) = (steps.last(), drive.frames.last()) {
+                if let Some(h) = last.estimate.heading {
+                    let err = rewag_geo::heading::diff_rad(h, f.camera_heading)
+                        .abs()
+                        .to_degrees();
+                    eprintln!(
+                        "{name}, drive {run}: final heading error {err:.1}° (spread {:.1}°)",
+                        last.estimate
+                            .heading_spread
+                            .unwrap_or(f64::NAN)
+                            .to_degrees()
+                    );
+                    heading_errors.push((err, summary.convergence_step.is_some()));
+                }
+            }
             rows.push(summary);
+        }
+        if !heading_errors.is_empty() {
+            eprintln!("{name}: {}", heading_line(&heading_errors));
         }
         let mean = mean_of(&rows);
         println!("{}", output::table_row(&format!("**{name}, mean**"), &mean));
@@ -419,6 +449,26 @@ impl Evaluator {
         }
         Ok(mean)
     }
+}
+
+/// "final heading error: median 1.2°, 9 of 10 within 5°" over all runs, and
+/// the median over the converged ones.
+fn heading_line(errors: &[(f64, bool)]) -> String {
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let mut all: Vec<f64> = errors.iter().map(|e| e.0).collect();
+    let mut conv: Vec<f64> = errors.iter().filter(|e| e.1).map(|e| e.0).collect();
+    let within = all.iter().filter(|e| **e <= 5.0).count();
+    format!(
+        "final heading error: median {:.1}°, {within} of {} within 5°; over the {} converged: median {:.1}°, {} within 5°",
+        median(&mut all),
+        all.len(),
+        conv.len(),
+        median(&mut conv),
+        conv.iter().filter(|e| **e <= 5.0).count()
+    )
 }
 
 /// The Wilson score interval (95%) of a rate seen as `k` of `n`.
@@ -467,6 +517,9 @@ pub fn run(a: EvalArgs) -> Result<()> {
         sigma_scale: a.sigma_scale,
         tempering_ess: a.tempering_ess,
         tile_stride: a.tile_stride.unwrap_or(TileGrid::DEFAULT_TILE_SIDE),
+        no_compass: a.no_compass,
+        compass_sigma: a.compass_sigma,
+        heading_noise: a.heading_noise,
     };
     let main = load_model(&model_or_default(&a.model, "synthetic-small.safetensors"))?;
     // Retrieval runs no filter; every other experiment refuses bad filter
@@ -475,7 +528,11 @@ pub fn run(a: EvalArgs) -> Result<()> {
         return retrieval::run(&a, &main, ev.tile_stride);
     }
     let (sigma, _) = crate::localize::similarity_sigma(ev.similarity_sigma, None);
-    ev.filter(sigma, false, 0)?;
+    let probe = DriveArgs {
+        compass_sigma: ev.compass_sigma,
+        ..DriveArgs::synthetic(0, 1, 90.0, Condition::Sunny, 0.0)
+    };
+    ev.filter(sigma, false, 0, &probe)?;
     println!("{}", output::table_header());
     match a.experiment {
         Experiment::C1 => {

@@ -1,0 +1,293 @@
+//! `rewag localize --stream`: frames one JSON object per line on stdin,
+//! one estimate per line on stdout as soon as the frame is processed — a
+//! thin loop over [`Localizer`] (README, "Streaming").
+//!
+//! Nothing in the input ends the stream but its end: a line that cannot be
+//! used gets an error object on stdout and the next line is read.
+
+use anyhow::{Context, Result};
+use clap::ValueEnum;
+use rewag_geo::{Enu, Odometry, VehicleMotion};
+use rewag_localize::{FrameInput, Localizer, StepRecord};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use std::io::{BufRead, Write};
+use std::path::PathBuf;
+use std::sync::mpsc;
+
+/// What to do when frames arrive faster than they are processed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Queue {
+    /// Process every frame in order (a recorded drive; deterministic).
+    All,
+    /// Process only the newest waiting frame; the older ones are predicted
+    /// through with their odometry, and counted in the estimate's
+    /// `skipped` (a live camera faster than the localizer).
+    Newest,
+}
+
+/// One input line.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StreamFrame {
+    /// Seconds; strictly increasing.
+    t: f64,
+    /// Image file, relative to the working folder.
+    image: PathBuf,
+    /// Motion since the previous frame; may be left out on the first.
+    #[serde(default)]
+    odom: Option<StreamOdometry>,
+    /// Camera heading from the compass, degrees clockwise from north.
+    #[serde(default)]
+    heading: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(untagged, deny_unknown_fields)]
+enum StreamOdometry {
+    Enu {
+        east: f64,
+        north: f64,
+    },
+    Vehicle {
+        forward: f64,
+        left: f64,
+        yaw_deg: f64,
+    },
+}
+
+impl StreamOdometry {
+    fn odometry(&self) -> Odometry {
+        match *self {
+            Self::Enu { east, north } => Odometry::Enu(Enu::new(east, north)),
+            Self::Vehicle {
+                forward,
+                left,
+                yaw_deg,
+            } => Odometry::Vehicle(VehicleMotion {
+                forward,
+                left,
+                yaw: yaw_deg.to_radians(),
+            }),
+        }
+    }
+}
+
+/// One output estimate.
+#[derive(Debug, Serialize)]
+struct StreamEstimate {
+    frame: usize,
+    t: f64,
+    lat: f64,
+    lon: f64,
+    /// Metres east and north of the database's origin.
+    east: f64,
+    north: f64,
+    spread_m: f64,
+    ess: f64,
+    /// The particles' camera heading and its circular spread, when they
+    /// carry their own (no compass, or a poor one).
+    heading_deg: Option<f64>,
+    heading_spread_deg: Option<f64>,
+    /// The spread is below the tile side.
+    converged: bool,
+    /// Frames predicted through without their image since the last
+    /// estimate (`--queue newest`).
+    skipped: usize,
+    latency_ms: Latency,
+}
+
+#[derive(Debug, Serialize)]
+struct Latency {
+    backbone: f64,
+    shortcut: f64,
+    filter: f64,
+    total: f64,
+}
+
+impl StreamEstimate {
+    fn new(r: &StepRecord, tile_side: f64, skipped: usize) -> Self {
+        let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+        let t = &r.timing;
+        Self {
+            frame: r.index,
+            t: r.time,
+            lat: r.latlon.lat,
+            lon: r.latlon.lon,
+            east: r.estimate.mean.x,
+            north: r.estimate.mean.y,
+            spread_m: r.estimate.spread,
+            ess: r.estimate.ess,
+            heading_deg: r.estimate.heading.map(f64::to_degrees),
+            heading_spread_deg: r.estimate.heading_spread.map(f64::to_degrees),
+            converged: r.estimate.spread < tile_side,
+            skipped,
+            latency_ms: Latency {
+                backbone: ms(t.backbone),
+                shortcut: ms(t.shortcut),
+                filter: ms(t.filter),
+                total: ms(t.backbone + t.shortcut + t.filter),
+            },
+        }
+    }
+}
+
+/// What the stream did, for the closing line on stderr.
+#[derive(Debug, Default, PartialEq)]
+pub struct StreamReport {
+    pub estimates: usize,
+    pub errors: usize,
+    pub skipped: usize,
+}
+
+/// Runs the stream from `input` to `output` until the input ends.
+pub fn run(
+    loc: &mut Localizer,
+    tile_side: f64,
+    input: impl BufRead + Send + 'static,
+    output: &mut impl Write,
+    queue: Queue,
+) -> Result<StreamReport> {
+    // A reader thread, so that lines arriving while a frame is processed
+    // wait in the channel, where `Queue::Newest` can see them.
+    let (tx, rx) = mpsc::channel::<(usize, std::io::Result<String>)>();
+    std::thread::spawn(move || {
+        for (k, line) in input.lines().enumerate() {
+            let failed = line.is_err();
+            if tx.send((k + 1, line)).is_err() || failed {
+                break;
+            }
+        }
+    });
+    let mut report = StreamReport::default();
+    let mut last_t: Option<f64> = None;
+    let mut skipped = 0usize;
+    let mut emit = |line: String| -> Result<()> {
+        writeln!(output, "{line}").context("writing to stdout")?;
+        output.flush().context("flushing stdout")
+    };
+    while let Ok(first) = rx.recv() {
+        // Under `Newest`, everything already waiting is read now; all but
+        // the last frame are only predicted through.
+        let mut batch = vec![first];
+        if queue == Queue::Newest {
+            batch.extend(rx.try_iter());
+        }
+        let last = batch.len() - 1;
+        for (k, (line_no, line)) in batch.into_iter().enumerate() {
+            let error = |why: String, t: Option<f64>, predicted: bool| {
+                json!({"error": why, "line": line_no, "t": t, "predicted": predicted}).to_string()
+            };
+            let line = match line {
+                Ok(l) => l,
+                Err(e) => {
+                    report.errors += 1;
+                    emit(error(format!("reading stdin: {e}"), None, false))?;
+                    return Ok(report);
+                }
+            };
+            if line.trim().is_empty() {
+                continue;
+            }
+            let frame: StreamFrame = match serde_json::from_str(&line) {
+                Ok(f) => f,
+                Err(e) => {
+                    report.errors += 1;
+                    emit(error(format!("not a frame: {e}"), None, false))?;
+                    continue;
+                }
+            };
+            let (t, seen) = (frame.t, loc.frames());
+            if let Some(why) = refuse(&frame, last_t, seen) {
+                report.errors += 1;
+                emit(error(why, Some(t), false))?;
+                continue;
+            }
+            let odometry = frame
+                .odom
+                .as_ref()
+                .map_or(Odometry::default(), StreamOdometry::odometry);
+            let heading = frame.heading.map(f64::to_radians);
+            last_t = Some(t);
+            let image = if k < last {
+                None // skipped: a newer frame is waiting
+            } else {
+                Some(image::open(&frame.image).map(|i| i.to_rgb8()))
+            };
+            match image {
+                Some(Ok(image)) => {
+                    let input = FrameInput {
+                        image,
+                        time: t,
+                        odometry,
+                        heading,
+                        truth: None,
+                    };
+                    match loc.step(&input) {
+                        Ok(r) => {
+                            report.estimates += 1;
+                            let estimate = StreamEstimate::new(&r, tile_side, skipped);
+                            emit(
+                                serde_json::to_string(&estimate).expect("an estimate serializes"),
+                            )?;
+                            skipped = 0;
+                        }
+                        Err(e) => {
+                            // Refused before its motion was applied (no
+                            // heading for a trusted compass): keep the motion.
+                            let predicted =
+                                loc.frames() == seen && loc.predict(odometry, heading).is_ok();
+                            report.errors += 1;
+                            emit(error(e.to_string(), Some(t), predicted))?;
+                        }
+                    }
+                }
+                None | Some(Err(_)) => {
+                    let unreadable = match &image {
+                        Some(Err(e)) => Some(format!("{}: {e}", frame.image.display())),
+                        _ => None,
+                    };
+                    let predicted = loc.predict(odometry, heading);
+                    match (unreadable, predicted) {
+                        (None, Ok(())) => {
+                            skipped += 1;
+                            report.skipped += 1;
+                        }
+                        (Some(why), Ok(())) => {
+                            report.errors += 1;
+                            let why = format!("{why}; the filter only predicted");
+                            emit(error(why, Some(t), true))?;
+                        }
+                        (_, Err(e)) => {
+                            report.errors += 1;
+                            emit(error(e.to_string(), Some(t), false))?;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(report)
+}
+
+/// Why a parsed frame is refused before it touches the filter, if it is.
+fn refuse(frame: &StreamFrame, last_t: Option<f64>, seen: usize) -> Option<String> {
+    if !frame.t.is_finite() {
+        return Some(format!("t {} is not a finite number", frame.t));
+    }
+    if let Some(last) = last_t {
+        if frame.t <= last {
+            return Some(format!(
+                "out of time order: t {} is not after the previous frame's {last}; frame refused",
+                frame.t
+            ));
+        }
+    }
+    if frame.odom.is_none() && seen > 0 {
+        return Some("no `odom`: only the first frame may leave out its motion".into());
+    }
+    if let Some(h) = frame.heading.filter(|h| !h.is_finite()) {
+        return Some(format!("heading {h} is not a finite number"));
+    }
+    None
+}
