@@ -106,20 +106,27 @@ struct Latency {
 }
 
 impl StreamEstimate {
+    /// Rounded to what the numbers mean: 1e-8° (≈ 1 mm), millimetres,
+    /// hundredths of a degree and microseconds.
     fn new(r: &StepRecord, tile_side: f64, skipped: usize) -> Self {
-        let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+        let round = |v: f64, digits: i32| {
+            let k = 10f64.powi(digits);
+            (v * k).round() / k
+        };
+        let ms = |d: std::time::Duration| round(d.as_secs_f64() * 1e3, 3);
+        let deg = |v: Option<f64>| v.map(|v| round(v.to_degrees(), 2));
         let t = &r.timing;
         Self {
             frame: r.index,
             t: r.time,
-            lat: r.latlon.lat,
-            lon: r.latlon.lon,
-            east: r.estimate.mean.x,
-            north: r.estimate.mean.y,
-            spread_m: r.estimate.spread,
-            ess: r.estimate.ess,
-            heading_deg: r.estimate.heading.map(f64::to_degrees),
-            heading_spread_deg: r.estimate.heading_spread.map(f64::to_degrees),
+            lat: round(r.latlon.lat, 8),
+            lon: round(r.latlon.lon, 8),
+            east: round(r.estimate.mean.x, 3),
+            north: round(r.estimate.mean.y, 3),
+            spread_m: round(r.estimate.spread, 3),
+            ess: round(r.estimate.ess, 1),
+            heading_deg: deg(r.estimate.heading),
+            heading_spread_deg: deg(r.estimate.heading_spread),
             converged: r.estimate.spread < tile_side,
             skipped,
             latency_ms: Latency {
@@ -167,33 +174,33 @@ pub fn run(
         output.flush().context("flushing stdout")
     };
     while let Ok(first) = rx.recv() {
-        // Under `Newest`, everything already waiting is read now; all but
-        // the last frame are only predicted through.
+        // Under `Newest`, everything already waiting is read now; every
+        // frame but the last that parses is only predicted through.
         let mut batch = vec![first];
         if queue == Queue::Newest {
             batch.extend(rx.try_iter());
         }
-        let last = batch.len() - 1;
-        for (k, (line_no, line)) in batch.into_iter().enumerate() {
+        let parsed: Vec<(usize, Result<Option<StreamFrame>, String>)> = batch
+            .into_iter()
+            .map(|(line_no, line)| (line_no, parse(line)))
+            .collect();
+        let last = parsed
+            .iter()
+            .rposition(|(_, f)| matches!(f, Ok(Some(_))))
+            .unwrap_or(0);
+        for (k, (line_no, frame)) in parsed.into_iter().enumerate() {
             let error = |why: String, t: Option<f64>, predicted: bool| {
                 json!({"error": why, "line": line_no, "t": t, "predicted": predicted}).to_string()
             };
-            let line = match line {
-                Ok(l) => l,
-                Err(e) => {
+            let frame = match frame {
+                Ok(Some(f)) => f,
+                Ok(None) => continue, // an empty line
+                Err(why) => {
                     report.errors += 1;
-                    emit(error(format!("reading stdin: {e}"), None, false))?;
-                    return Ok(report);
-                }
-            };
-            if line.trim().is_empty() {
-                continue;
-            }
-            let frame: StreamFrame = match serde_json::from_str(&line) {
-                Ok(f) => f,
-                Err(e) => {
-                    report.errors += 1;
-                    emit(error(format!("not a frame: {e}"), None, false))?;
+                    emit(error(why.clone(), None, false))?;
+                    if why.starts_with("reading stdin") {
+                        return Ok(report);
+                    }
                     continue;
                 }
             };
@@ -268,6 +275,18 @@ pub fn run(
         }
     }
     Ok(report)
+}
+
+/// A line as a frame: `None` for an empty line, the reason for one that
+/// cannot be read or is no frame.
+fn parse(line: std::io::Result<String>) -> Result<Option<StreamFrame>, String> {
+    let line = line.map_err(|e| format!("reading stdin: {e}"))?;
+    if line.trim().is_empty() {
+        return Ok(None);
+    }
+    serde_json::from_str(&line)
+        .map(Some)
+        .map_err(|e| format!("not a frame: {e}"))
 }
 
 /// Why a parsed frame is refused before it touches the filter, if it is.

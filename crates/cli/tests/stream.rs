@@ -189,9 +189,9 @@ fn the_stream_gives_the_batch_estimates_and_survives_bad_lines() {
     for (k, (e, (east, north))) in estimates.iter().zip(&batch_en).enumerate() {
         assert_eq!(e["frame"], k);
         let (x, y) = (e["east"].as_f64().unwrap(), e["north"].as_f64().unwrap());
-        // track.csv rounds to millimetres.
+        // track.csv and the stream both round to millimetres.
         assert!(
-            (x - east).abs() < 6e-4 && (y - north).abs() < 6e-4,
+            (x - east).abs() < 1.5e-3 && (y - north).abs() < 1.5e-3,
             "frame {k}: stream ({x}, {y}), batch ({east}, {north})"
         );
         for key in ["lat", "lon", "spread_m", "ess", "converged", "latency_ms"] {

@@ -136,13 +136,19 @@ pub fn rms_distance(x: &[f64], y: &[f64], log_weights: &[f64], centre: Enu) -> f
 /// deviation √(−2 ln R), R the mean resultant length: (mean, spread).
 /// The spread is ∞ when the angles cancel out (R = 0).
 pub fn circular_mean(angles: &[f64], log_weights: &[f64]) -> (f64, f64) {
-    let n = angles.len();
-    let s = block_sum(n, |r| {
-        r.map(|i| log_weights[i].exp() * angles[i].sin()).sum()
-    });
-    let c = block_sum(n, |r| {
-        r.map(|i| log_weights[i].exp() * angles[i].cos()).sum()
-    });
+    // One pass for both sums (a weight and a sine-cosine per particle).
+    let (s, c) = block_fold(
+        angles.len(),
+        |r| {
+            r.fold((0.0, 0.0), |(s, c), i| {
+                let w = log_weights[i].exp();
+                let (sin, cos) = angles[i].sin_cos();
+                (s + w * sin, c + w * cos)
+            })
+        },
+        (-0.0, -0.0),
+        |a, b| (a.0 + b.0, a.1 + b.1),
+    );
     let r = s.hypot(c).min(1.0);
     let spread = if r > 0.0 {
         (-2.0 * r.ln()).max(0.0).sqrt()
