@@ -166,12 +166,12 @@ pub fn run(
             }
         }
     });
-    let mut report = StreamReport::default();
-    let mut last_t: Option<f64> = None;
-    let mut skipped = 0usize;
-    let mut emit = |line: String| -> Result<()> {
-        writeln!(output, "{line}").context("writing to stdout")?;
-        output.flush().context("flushing stdout")
+    let mut stream = Stream {
+        loc,
+        tile_side,
+        last_t: None,
+        skipped: 0,
+        report: StreamReport::default(),
     };
     while let Ok(first) = rx.recv() {
         // Under `Newest`, everything already waiting is read now; every
@@ -184,97 +184,109 @@ pub fn run(
             .into_iter()
             .map(|(line_no, line)| (line_no, parse(line)))
             .collect();
-        let last = parsed
+        let newest = parsed
             .iter()
             .rposition(|(_, f)| matches!(f, Ok(Some(_))))
             .unwrap_or(0);
         for (k, (line_no, frame)) in parsed.into_iter().enumerate() {
-            let error = |why: String, t: Option<f64>, predicted: bool| {
-                json!({"error": why, "line": line_no, "t": t, "predicted": predicted}).to_string()
-            };
-            let frame = match frame {
-                Ok(Some(f)) => f,
+            let (reply, end) = match frame {
                 Ok(None) => continue, // an empty line
+                Ok(Some(f)) => (stream.frame(line_no, &f, k < newest), false),
                 Err(why) => {
-                    report.errors += 1;
-                    emit(error(why.clone(), None, false))?;
-                    if why.starts_with("reading stdin") {
-                        return Ok(report);
-                    }
-                    continue;
+                    stream.report.errors += 1;
+                    let end = why.starts_with("reading stdin");
+                    (Some(error_object(line_no, why, None, false)), end)
                 }
             };
-            let (t, seen) = (frame.t, loc.frames());
-            if let Some(why) = refuse(&frame, last_t, seen) {
-                report.errors += 1;
-                emit(error(why, Some(t), false))?;
-                continue;
+            if let Some(line) = reply {
+                writeln!(output, "{line}").context("writing to stdout")?;
+                output.flush().context("flushing stdout")?;
             }
-            let odometry = frame
-                .odom
-                .as_ref()
-                .map_or(Odometry::default(), StreamOdometry::odometry);
-            let heading = frame.heading.map(f64::to_radians);
-            last_t = Some(t);
-            let image = if k < last {
-                None // skipped: a newer frame is waiting
-            } else {
-                Some(image::open(&frame.image).map(|i| i.to_rgb8()))
-            };
-            match image {
-                Some(Ok(image)) => {
-                    let input = FrameInput {
-                        image,
-                        time: t,
-                        odometry,
-                        heading,
-                        truth: None,
-                    };
-                    match loc.step(&input) {
-                        Ok(r) => {
-                            report.estimates += 1;
-                            let estimate = StreamEstimate::new(&r, tile_side, skipped);
-                            emit(
-                                serde_json::to_string(&estimate).expect("an estimate serializes"),
-                            )?;
-                            skipped = 0;
-                        }
-                        Err(e) => {
-                            // Refused before its motion was applied (no
-                            // heading for a trusted compass): keep the motion.
-                            let predicted =
-                                loc.frames() == seen && loc.predict(odometry, heading).is_ok();
-                            report.errors += 1;
-                            emit(error(e.to_string(), Some(t), predicted))?;
-                        }
-                    }
-                }
-                None | Some(Err(_)) => {
-                    let unreadable = match &image {
-                        Some(Err(e)) => Some(format!("{}: {e}", frame.image.display())),
-                        _ => None,
-                    };
-                    let predicted = loc.predict(odometry, heading);
-                    match (unreadable, predicted) {
-                        (None, Ok(())) => {
-                            skipped += 1;
-                            report.skipped += 1;
-                        }
-                        (Some(why), Ok(())) => {
-                            report.errors += 1;
-                            let why = format!("{why}; the filter only predicted");
-                            emit(error(why, Some(t), true))?;
-                        }
-                        (_, Err(e)) => {
-                            report.errors += 1;
-                            emit(error(e.to_string(), Some(t), false))?;
-                        }
-                    }
-                }
+            if end {
+                return Ok(stream.report);
             }
         }
     }
-    Ok(report)
+    Ok(stream.report)
+}
+
+/// `{"error", "line", "t", "predicted"}`: what went wrong with a line, and
+/// whether the filter still moved by its odometry.
+fn error_object(line: usize, why: String, t: Option<f64>, predicted: bool) -> String {
+    json!({"error": why, "line": line, "t": t, "predicted": predicted}).to_string()
+}
+
+/// The loop's state between frames.
+struct Stream<'l, 'a> {
+    loc: &'l mut Localizer<'a>,
+    tile_side: f64,
+    last_t: Option<f64>,
+    /// Frames predicted through since the last estimate.
+    skipped: usize,
+    report: StreamReport,
+}
+
+impl Stream<'_, '_> {
+    /// One parsed frame: its estimate or error object, or nothing when it
+    /// is `skip`ped (a newer frame waits) and only predicted through.
+    fn frame(&mut self, line: usize, frame: &StreamFrame, skip: bool) -> Option<String> {
+        let (t, seen) = (frame.t, self.loc.frames());
+        let mut fail = |why: String, predicted: bool| {
+            self.report.errors += 1;
+            Some(error_object(line, why, Some(t), predicted))
+        };
+        if let Some(why) = refuse(frame, self.last_t, seen) {
+            return fail(why, false);
+        }
+        self.last_t = Some(t);
+        let odometry = frame
+            .odom
+            .as_ref()
+            .map_or(Odometry::default(), StreamOdometry::odometry);
+        let heading = frame.heading.map(f64::to_radians);
+        if skip {
+            return match self.loc.predict(odometry, heading) {
+                Ok(()) => {
+                    self.skipped += 1;
+                    self.report.skipped += 1;
+                    None
+                }
+                Err(e) => fail(e.to_string(), false),
+            };
+        }
+        let image = match image::open(&frame.image) {
+            Ok(i) => i.to_rgb8(),
+            Err(e) => {
+                let why = format!("{}: {e}", frame.image.display());
+                return match self.loc.predict(odometry, heading) {
+                    Ok(()) => fail(format!("{why}; the filter only predicted"), true),
+                    Err(p) => fail(format!("{why}; and {p}"), false),
+                };
+            }
+        };
+        let input = FrameInput {
+            image,
+            time: t,
+            odometry,
+            heading,
+            truth: None,
+        };
+        match self.loc.step(&input) {
+            Ok(r) => {
+                self.report.estimates += 1;
+                let estimate = StreamEstimate::new(&r, self.tile_side, self.skipped);
+                self.skipped = 0;
+                Some(serde_json::to_string(&estimate).expect("an estimate serializes"))
+            }
+            Err(e) => {
+                // Refused before its motion was applied (no heading for a
+                // trusted compass): the motion is kept.
+                let predicted =
+                    self.loc.frames() == seen && self.loc.predict(odometry, heading).is_ok();
+                fail(e.to_string(), predicted)
+            }
+        }
+    }
 }
 
 /// A line as a frame: `None` for an empty line, the reason for one that
