@@ -50,7 +50,7 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         a.views, a.fov, a.condition, a.tile_stride
     );
     let noise =
-        crate::eval::measurement_noise(&model, (a.fov, a.condition), a.tile_stride, a.views)?;
+        rewag_eval::measurement_noise(&model, (a.fov, a.condition), a.tile_stride, a.views)?;
     ensure!(
         noise.is_finite() && noise > 0.0,
         "the measured noise is {noise}: the model ranks the true tile first on every view, \

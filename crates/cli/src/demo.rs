@@ -6,11 +6,9 @@ use crate::localize::{city_map, localize_and_write, DriveArgs, OutputArgs};
 use crate::source::CitySource;
 use anyhow::{Context, Result};
 use clap::Args;
-use rewag_db::Database;
 use rewag_filter::Initialization;
 use rewag_geo::{Enu, TileGrid};
 use rewag_localize::output;
-use rewag_net::Model;
 use rewag_world::{City, CityConfig, Condition, Style};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -58,19 +56,6 @@ pub struct DemoArgs {
     similarity_sigma: Option<f64>,
 }
 
-/// The database a previous demo run left at `path`, if it opens and was
-/// built by `model` over `grid` from this city at the model's tile size;
-/// anything else is rebuilt.
-fn reusable(path: &Path, model: &Model, grid: &TileGrid, source: &CitySource) -> Option<Database> {
-    let db = Database::open(path).ok()?;
-    let meta = db.meta();
-    let same = db.check_model(model).is_ok()
-        && meta.grid == *grid
-        && meta.tile_px == model.config.sat_size[1] as u32
-        && meta.source == rewag_data::sources::SatelliteSource::describe(source);
-    same.then_some(db)
-}
-
 pub fn run(a: DemoArgs) -> Result<()> {
     let start = Instant::now();
     let model_path = a
@@ -78,7 +63,13 @@ pub fn run(a: DemoArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| default_model("synthetic-small.safetensors"));
     let filter = crate::localize::FilterArgs::new(a.particles, a.similarity_sigma, a.seed);
-    let drive_args = DriveArgs::synthetic(a.seed, a.frames, 90.0, Condition::Sunny, 0.0);
+    let drive_args = DriveArgs::from_spec(&rewag_eval::DriveSpec::synthetic(
+        a.seed,
+        a.frames,
+        90.0,
+        Condition::Sunny,
+        0.0,
+    ));
     filter.config(None, &drive_args)?;
     crate::args::writable_folder(&a.out)?;
     let model = load_model(&model_path)?;
@@ -104,7 +95,8 @@ pub fn run(a: DemoArgs) -> Result<()> {
         &model.hash()[..12]
     ));
     let mut source = CitySource { city: &city };
-    let db = match reusable(&db_path, &model, &grid, &source) {
+    let tile_px = model.config.sat_size[1] as u32;
+    let db = match rewag_db::built(&db_path, &model, &source, &grid, tile_px) {
         Some(db) => {
             eprintln!(
                 "      reusing {} (same model, grid and city)",

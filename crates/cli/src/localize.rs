@@ -8,14 +8,14 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use image::RgbImage;
 use rewag_db::Database;
-use rewag_filter::{FilterConfig, HeadingPrior, Initialization, RunSummary, SimilarityModel};
+use rewag_filter::{HeadingPrior, Initialization, RunSummary, SimilarityModel};
 use rewag_geo::{Enu, Odometry, TileGrid};
 use rewag_localize::{
     figures, output, Compass, FrameInput, Localizer, LocalizerConfig, StepRecord,
 };
 use rewag_net::Model;
 use rewag_world::export::write_atomic;
-use rewag_world::{Camera, City, Condition, Drive, DriveConfig};
+use rewag_world::{City, Condition, Drive};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -64,11 +64,10 @@ pub enum OdometryForm {
 }
 
 /// A compass noise up to this (degrees) is trusted as the heading itself.
-pub const TRUSTED_COMPASS_DEG: f64 = 5.0;
+pub const TRUSTED_COMPASS_DEG: f64 = Compass::TRUSTED_DEG;
 
-/// The simulated compass noise of a synthetic drive when none is given
-/// (1% of a turn, the paper's).
-pub const DEFAULT_COMPASS_DEG: f64 = 3.6;
+use rewag_eval::DriveSpec;
+pub use rewag_eval::DEFAULT_COMPASS_DEG;
 
 impl OdometryForm {
     /// The form asked for, else the one the compass mode needs.
@@ -82,38 +81,45 @@ impl OdometryForm {
 }
 
 impl DriveArgs {
-    /// A synthetic drive 30 m between frames with the paper's noise
-    /// (2% odometry, 3.6° compass), odometry in the form the compass needs.
-    pub fn synthetic(
-        seed: u64,
-        frames: usize,
-        fov: f64,
-        condition: Condition,
-        mount_yaw: f64,
-    ) -> Self {
+    /// The flags that describe `spec` (the demo's drive, without a
+    /// command line of its own).
+    pub fn from_spec(spec: &DriveSpec) -> Self {
         Self {
-            drive_seed: seed,
-            frames,
-            spacing: 30.0,
-            fov,
-            condition,
-            mount_yaw,
-            odometry_sigma: 0.02,
-            compass_sigma: None,
-            odometry: None,
+            drive_seed: spec.seed,
+            frames: spec.frames,
+            spacing: spec.spacing,
+            fov: spec.fov,
+            condition: spec.condition,
+            mount_yaw: spec.mount_yaw,
+            odometry_sigma: spec.odometry_sigma,
+            compass_sigma: Some(spec.compass_sigma),
+            odometry: spec.vehicle_odometry.map(|v| {
+                if v {
+                    OdometryForm::Vehicle
+                } else {
+                    OdometryForm::Enu
+                }
+            }),
+        }
+    }
+
+    /// The drive as the library describes it.
+    pub fn spec(&self) -> DriveSpec {
+        DriveSpec {
+            seed: self.drive_seed,
+            frames: self.frames,
+            spacing: self.spacing,
+            fov: self.fov,
+            condition: self.condition,
+            mount_yaw: self.mount_yaw,
+            odometry_sigma: self.odometry_sigma,
+            compass_sigma: self.compass_sigma.unwrap_or(DEFAULT_COMPASS_DEG),
+            vehicle_odometry: self.odometry.map(|f| f == OdometryForm::Vehicle),
         }
     }
 
     pub fn drive(&self, city: &City) -> Result<Drive> {
-        Ok(city.drive(DriveConfig {
-            seed: self.drive_seed,
-            frames: self.frames,
-            spacing: self.spacing,
-            odometry_sigma: self.odometry_sigma,
-            compass_sigma_deg: self.compass_sigma.unwrap_or(DEFAULT_COMPASS_DEG),
-            mount_yaw_deg: self.mount_yaw,
-            ..DriveConfig::default()
-        })?)
+        Ok(self.spec().drive(city)?)
     }
 
     /// The camera frame of drive frame `k`, as the model sees it, with the
@@ -126,27 +132,7 @@ impl DriveArgs {
         model: &Model,
         config: &LocalizerConfig,
     ) -> FrameInput {
-        let f = &drive.frames[k];
-        let [h, w] = model.config.ground_size;
-        let cam = Camera::street(
-            f.truth.position,
-            f.camera_heading,
-            self.fov,
-            w as u32,
-            h as u32,
-        );
-        let odometry = match OdometryForm::resolve(self.odometry, config.compass) {
-            OdometryForm::Enu => Odometry::Enu(f.odometry),
-            OdometryForm::Vehicle => Odometry::Vehicle(f.vehicle_odometry),
-        };
-        FrameInput {
-            image: city.view(&cam, self.condition),
-            time: f.time,
-            odometry,
-            heading: (config.compass != Compass::Absent)
-                .then(|| f.compass + self.mount_yaw.to_radians()),
-            truth: Some(f.truth.position),
-        }
+        self.spec().frame(city, drive, k, model, config.compass)
     }
 }
 
@@ -291,10 +277,8 @@ impl FilterArgs {
     pub fn compass(&self, compass_sigma: Option<f64>) -> Compass {
         match compass_sigma {
             _ if self.no_compass => Compass::Absent,
-            Some(s) if s > TRUSTED_COMPASS_DEG => Compass::Noisy {
-                sigma: s.to_radians(),
-            },
-            _ => Compass::Trusted,
+            Some(s) => Compass::of_noise(s),
+            None => Compass::Trusted,
         }
     }
 
@@ -305,39 +289,33 @@ impl FilterArgs {
     pub fn config(&self, model_sigma: Option<f64>, drive: &DriveArgs) -> Result<LocalizerConfig> {
         crate::args::particles_fit(self.particles)?;
         let compass = self.compass(drive.compass_sigma);
-        let heading = match self.prior_heading {
-            Some(_) if !compass.per_particle() => bail!(
-                "--prior-heading is for particles with their own headings: give --no-compass, \
-                 or a --compass-sigma above {TRUSTED_COMPASS_DEG}°"
-            ),
-            Some(h) => Some(HeadingPrior::Gaussian {
+        let mut config = LocalizerConfig::new(
+            self.particles,
+            self.seed,
+            similarity_sigma(self.similarity_sigma, model_sigma).0,
+            compass,
+            self.heading_noise.to_radians(),
+            drive.mount_yaw.to_radians(),
+        );
+        if let Some(h) = self.prior_heading {
+            if !compass.per_particle() {
+                bail!(
+                    "--prior-heading is for particles with their own headings: give --no-compass, \
+                     or a --compass-sigma above {TRUSTED_COMPASS_DEG}°"
+                );
+            }
+            config.filter.heading = Some(HeadingPrior::Gaussian {
                 mean: h.to_radians(),
                 sigma: self.prior_heading_sigma.to_radians(),
-            }),
-            None => compass.per_particle().then_some(HeadingPrior::Uniform),
-        };
-        let mut filter = FilterConfig {
-            particles: self.particles,
-            seed: self.seed,
-            tempering_ess: self.tempering_ess,
-            heading,
-            ..FilterConfig::default()
-        };
-        filter.motion.heading_sigma = self.heading_noise.to_radians();
+            });
+        }
+        config.filter.tempering_ess = self.tempering_ess;
         if self.multinomial_every_step {
-            filter.resampling = rewag_filter::ResamplePolicy {
+            config.filter.resampling = rewag_filter::ResamplePolicy {
                 scheme: rewag_filter::Scheme::Multinomial,
                 ess_threshold: None,
             };
         }
-        let config = LocalizerConfig {
-            filter,
-            similarity: SimilarityModel::Gaussian {
-                sigma: similarity_sigma(self.similarity_sigma, model_sigma).0,
-            },
-            compass,
-            mount_yaw: drive.mount_yaw.to_radians(),
-        };
         config
             .validate()
             .context("--particles / --similarity-sigma / --tempering-ess")?;

@@ -296,6 +296,25 @@ fn partial_dir(path: &Path) -> PathBuf {
 }
 
 /// Builds (or finishes building) the database of `grid` at `path`.
+/// The database at `path` if it opens and is what [`build`] would write
+/// there from these arguments (same model, grid, tile size and source):
+/// what a repeated run reuses instead of building again. `None` otherwise.
+pub fn built(
+    path: &Path,
+    model: &Model,
+    source: &dyn SatelliteSource,
+    grid: &TileGrid,
+    tile_px: u32,
+) -> Option<Database> {
+    let db = Database::open(path).ok()?;
+    let meta = db.meta();
+    let same = db.check_model(model).is_ok()
+        && meta.grid == *grid
+        && meta.tile_px == tile_px
+        && meta.source == source.describe();
+    same.then_some(db)
+}
+
 pub fn build(
     path: &Path,
     model: &Model,

@@ -45,6 +45,21 @@ pub enum Compass {
 }
 
 impl Compass {
+    /// A compass noise up to this (degrees) is trusted as the heading itself.
+    pub const TRUSTED_DEG: f64 = 5.0;
+
+    /// The treatment a compass of noise `sigma_deg` (degrees) gets: trusted
+    /// up to [`Self::TRUSTED_DEG`], weighed as a likelihood above it.
+    pub fn of_noise(sigma_deg: f64) -> Self {
+        if sigma_deg > Self::TRUSTED_DEG {
+            Self::Noisy {
+                sigma: sigma_deg.to_radians(),
+            }
+        } else {
+            Self::Trusted
+        }
+    }
+
     /// Whether each particle carries its own heading.
     pub fn per_particle(&self) -> bool {
         !matches!(self, Self::Trusted)
@@ -52,6 +67,36 @@ impl Compass {
 }
 
 impl LocalizerConfig {
+    /// The paper's filter with these particles, seed and Gaussian
+    /// similarity σ, and the compass treated as `compass`: where particles
+    /// carry their own headings they start uniform (`filter.heading`) and
+    /// turn with `heading_noise` (radians a frame). Unchecked: see
+    /// [`Self::validate`].
+    pub fn new(
+        particles: usize,
+        seed: u64,
+        similarity_sigma: f64,
+        compass: Compass,
+        heading_noise: f64,
+        mount_yaw: f64,
+    ) -> Self {
+        let mut filter = FilterConfig {
+            particles,
+            seed,
+            heading: compass.per_particle().then_some(HeadingPrior::Uniform),
+            ..FilterConfig::default()
+        };
+        filter.motion.heading_sigma = heading_noise;
+        Self {
+            filter,
+            similarity: SimilarityModel::Gaussian {
+                sigma: similarity_sigma,
+            },
+            compass,
+            mount_yaw,
+        }
+    }
+
     /// Refuses settings the localizer cannot run with; cheap, so callers
     /// check before building a database.
     pub fn validate(&self) -> Result<(), FilterError> {

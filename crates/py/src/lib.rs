@@ -16,6 +16,7 @@ use pyo3::prelude::*;
 use std::path::PathBuf;
 use std::sync::Arc;
 
+mod eval;
 mod localizer;
 mod world;
 
@@ -311,5 +312,6 @@ fn _rewag(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<localizer::Estimate>()?;
     m.add_class::<world::City>()?;
     m.add_function(wrap_pyfunction!(world::build_db, m)?)?;
+    m.add_function(wrap_pyfunction!(eval::run, m)?)?;
     Ok(())
 }

@@ -6,7 +6,7 @@ use numpy::PyArray1;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use rewag_filter::{FilterConfig, HeadingPrior, Initialization, SimilarityModel};
+use rewag_filter::{Initialization, SimilarityModel};
 use rewag_geo::{Enu, LatLon, Odometry, VehicleMotion};
 use rewag_localize::{Compass, FrameInput, LocalizerConfig, StepRecord};
 use std::sync::Arc;
@@ -94,13 +94,7 @@ impl Localizer {
                             "compass noise must be a finite number of degrees ≥ 0, not {deg}"
                         )));
                     }
-                    if deg > 5.0 {
-                        Compass::Noisy {
-                            sigma: deg.to_radians(),
-                        }
-                    } else {
-                        Compass::Trusted
-                    }
+                    Compass::of_noise(deg)
                 }
             },
         };
@@ -114,21 +108,16 @@ impl Localizer {
                  (got {mount_yaw_deg}, {heading_noise_deg})"
             )));
         }
-        // As the CLI's `FilterArgs::config`: without a trusted compass the
-        // particles carry their own headings, drawn uniformly.
-        let mut filter = FilterConfig {
+        // As the CLI's: without a trusted compass the particles carry their
+        // own headings, drawn uniformly.
+        let config = LocalizerConfig::new(
             particles,
             seed,
-            heading: compass.per_particle().then_some(HeadingPrior::Uniform),
-            ..FilterConfig::default()
-        };
-        filter.motion.heading_sigma = heading_noise_deg.to_radians();
-        let config = LocalizerConfig {
-            filter,
-            similarity: SimilarityModel::Gaussian { sigma },
+            sigma,
             compass,
-            mount_yaw: mount_yaw_deg.to_radians(),
-        };
+            heading_noise_deg.to_radians(),
+            mount_yaw_deg.to_radians(),
+        );
         config
             .validate()
             .map_err(|e| PyValueError::new_err(e.to_string()))?;

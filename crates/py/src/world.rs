@@ -49,7 +49,7 @@ impl City {
     /// `heading_deg` (clockwise from north): (height, width, 3) uint8.
     #[pyo3(signature = (east, north, heading_deg, fov_deg=90.0, width=64, height=32, condition="sunny"))]
     #[allow(clippy::too_many_arguments)]
-    fn view<'py>(
+    fn render_view<'py>(
         &self,
         py: Python<'py>,
         east: f64,
@@ -87,7 +87,7 @@ impl City {
     /// centred at (east, north), `px` pixels square: a database tile when
     /// the centre is a grid tile's.
     #[pyo3(signature = (east, north, side_m=60.0, px=64, condition="sunny"))]
-    fn tile<'py>(
+    fn render_tile<'py>(
         &self,
         py: Python<'py>,
         east: f64,

@@ -60,7 +60,7 @@ def test_localization_equals_the_cli(model, city, db, tmp_path):
     loc = rewag.Localizer(model, database, prior=(lat, lon, sigma), particles=5000, seed=3)
     ours = []
     for f in frames:
-        image = city.view(f["east"], f["north"], f["camera_heading"], 90.0, w, h)
+        image = city.render_view(f["east"], f["north"], f["camera_heading"], 90.0, w, h)
         ours.append(loc.step(image, odometry=f["odometry"], heading=f["compass"], t=f["t"]))
 
     out = tmp_path / "cli"
@@ -104,6 +104,7 @@ def test_wrong_images_raise_value_error(model, db, bad, said):
 
 
 def test_bad_settings_raise(model, db):
+    assert rewag.world.City is rewag.City
     database = db[0]
     with pytest.raises(ValueError, match="prior"):
         rewag.Localizer(model, database, prior="everywhere")
@@ -126,17 +127,17 @@ def test_descriptors_and_similarity_agree_with_the_database(model, city, db):
     frame = city.drive(DRIVE_SEED, 1)[0]
     index, offset = database.locate(frame["east"], frame["north"])
     stored = database.descriptors
-    assert stored.shape == (len(database), model.tile_descriptors([city.tile(0.0, 0.0)]).shape[1])
+    assert stored.shape == (len(database), model.tile_descriptors([city.render_tile(0.0, 0.0)]).shape[1])
     # The tile's centre, as the database grid places it.
     dx, dy = offset
     cx, cy = frame["east"] - dx * 60.0, frame["north"] - dy * 60.0
-    tile = city.tile(cx, cy, 60.0, 64)
+    tile = city.render_tile(cx, cy, 60.0, 64)
     ours = model.tile_descriptors(np.stack([tile]))[0]
     assert np.allclose(ours, stored[index], atol=1e-5)
     assert abs(np.linalg.norm(ours) - 1.0) < 1e-4
 
     h, w = model.ground_size
-    view = city.view(frame["east"], frame["north"], frame["camera_heading"], 90.0, w, h)
+    view = city.render_view(frame["east"], frame["north"], frame["camera_heading"], 90.0, w, h)
     sims = np.array([model.similarity(view, stored[i], offset, frame["camera_heading"])
                      for i in range(len(database))])
     assert np.all(np.abs(sims) <= 1.0 + 1e-5)
@@ -169,7 +170,7 @@ def test_step_and_build_db_release_the_gil(model, city, db, tmp_path):
     database = db[0]
     h, w = model.ground_size
     loc = rewag.Localizer(model, database, prior="uniform", particles=1_000_000)
-    image = city.view(300.0, 300.0, 0.0, 90.0, w, h)
+    image = city.render_view(300.0, 300.0, 0.0, 90.0, w, h)
     started = time.perf_counter()
     ticks = _progress_while(lambda: loc.step(image, heading=0.0))
     took = time.perf_counter() - started
@@ -190,7 +191,7 @@ def test_particles_and_headings_without_compass(model, city, db):
     f = city.drive(DRIVE_SEED, 2)
     e = None
     for k, fr in enumerate(f):
-        img = city.view(fr["east"], fr["north"], fr["camera_heading"], 90.0, w, h)
+        img = city.render_view(fr["east"], fr["north"], fr["camera_heading"], 90.0, w, h)
         e = loc.step(img, odometry=None if k == 0 else fr["vehicle_odometry"])
     p = loc.particles()
     assert set(p) == {"east", "north", "weight", "heading"}
@@ -199,3 +200,35 @@ def test_particles_and_headings_without_compass(model, city, db):
     assert e.heading is not None and 0.0 <= e.heading_spread <= 180.0
     with pytest.raises(ValueError, match="yaw_deg"):
         loc.step(img, odometry={"forward": 1.0, "left": 0.0})
+
+
+def _row(name, s):
+    """`rewag_localize::output::table_row` in Python."""
+    conv = "–" if s["convergence_step"] is None else str(s["convergence_step"])
+    return (f"| {name:<34} | {s['final_error']:>15.1f} | {s['final_spread']:>13.1f} "
+            f"| {conv:>20} | {s['average_error']:>17.1f} |")
+
+
+def test_eval_runs_the_clis_experiment(model, tmp_path):
+    """rewag.eval.run gives the rows `rewag eval` prints (KITTI-like, 34
+    frames), reporting each drive as it ends."""
+    import rewag.eval
+
+    seen = []
+    arms = rewag.eval.run("kitti", model, runs=2, particles=5000, out=tmp_path,
+                          on_drive=lambda arm, d: seen.append((arm, d["run"])))
+    assert [a["name"] for a in arms] == ["KITTI-like"]
+    arm = arms[0]
+    assert seen == [("KITTI-like", 0), ("KITTI-like", 1)]
+    assert [d["steps"] for d in arm["drives"]] == [34, 34]
+    o = subprocess.run(
+        [str(CLI), "eval", "kitti", "--runs", "2", "--particles", "5000", "--out", str(tmp_path)],
+        check=True, capture_output=True, text=True,
+    )
+    for d in arm["drives"]:
+        assert _row(f"KITTI-like, drive {d['run']}", d) in o.stdout, o.stdout
+    assert _row("**KITTI-like, mean**", arm["mean"]) in o.stdout, o.stdout
+    with pytest.raises(ValueError, match="unknown experiment"):
+        rewag.eval.run("c2", model)
+    with pytest.raises(ValueError, match="runs"):
+        rewag.eval.run("kitti", model, runs=0)

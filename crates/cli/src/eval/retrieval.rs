@@ -2,9 +2,10 @@
 //! held-out city, and the figures a person judges a matcher by (one query
 //! beside its best tiles; its similarity over the city).
 
-use super::{model_or_default, EvalArgs, HeldOutCity};
+use super::{model_or_default, EvalArgs};
 use crate::db::load_model;
 use anyhow::{Context, Result};
+use rewag_eval::HeldOutCity;
 use rewag_localize::figures::{self, retrieval::Candidate};
 use rewag_net::Model;
 use rewag_train::eval;

@@ -8,5 +8,6 @@ headings degrees clockwise from north.
 """
 
 from ._rewag import City, Database, Estimate, Localizer, Model, build_db
+from . import eval, world
 
-__all__ = ["City", "Database", "Estimate", "Localizer", "Model", "build_db"]
+__all__ = ["City", "Database", "Estimate", "Localizer", "Model", "build_db", "eval", "world"]

@@ -110,7 +110,7 @@ class City:
     def __init__(
         self, seed: int, style: Literal["grid", "organic"] = "grid", size_km: float = 3.0
     ) -> None: ...
-    def view(
+    def render_view(
         self,
         east: float,
         north: float,
@@ -120,7 +120,7 @@ class City:
         height: int = 32,
         condition: Literal["sunny", "overcast", "dusk"] = "sunny",
     ) -> Image: ...
-    def tile(
+    def render_tile(
         self,
         east: float,
         north: float,
@@ -141,3 +141,21 @@ def build_db(
     batch: int = 64,
 ) -> Database:
     """Every 60 m tile of `city` into a database file; releases the GIL."""
+
+def run(
+    experiment: Literal["c1", "c3", "boston", "kitti", "pose", "resampling", "fancy-pca"],
+    model: Model,
+    runs: int = 3,
+    out: Union[str, PathLike] = "out/eval",
+    particles: int = 30000,
+    similarity_sigma: Optional[float] = None,
+    no_compass: bool = False,
+    compass_sigma: Optional[float] = None,
+    nopose_model: Optional[Model] = None,
+    heading_model: Optional[Model] = None,
+    no_pca_model: Optional[Model] = None,
+    on_drive: Optional[Callable[[str, Dict[str, object]], object]] = None,
+) -> List[Dict[str, object]]:
+    """One of the paper's experiments, as `rewag eval` (exposed as
+    `rewag.eval.run`): one dict per arm with `name`, `sigma`, `mean` and
+    `drives`. Releases the GIL."""

@@ -1,0 +1,85 @@
+//! Cities no model trained on, with the grid of all their tiles: where
+//! retrieval is measured (by default a 2 km organic city) and σ calibrated
+//! (the validation city).
+
+use anyhow::Result;
+use rand::SeedableRng;
+use rewag_geo::TileGrid;
+use rewag_net::Model;
+use rewag_train::eval::Recall;
+use rewag_world::{City, CityConfig, Condition, Style};
+
+pub struct HeldOutCity {
+    pub city: City,
+    pub grid: TileGrid,
+}
+
+impl HeldOutCity {
+    /// The city's 60 m tiles centred every `stride` metres.
+    pub fn new(seed: u64, style: Style, size: f64, stride: f64) -> Result<Self> {
+        let city = City::new(CityConfig {
+            seed,
+            style,
+            size,
+            origin: None,
+        })?;
+        let grid = TileGrid::with_stride(*city.area(), TileGrid::DEFAULT_TILE_SIDE, stride)?;
+        Ok(Self { city, grid })
+    }
+
+    /// `model`'s descriptors of every tile.
+    pub fn tiles(&self, model: &Model) -> Vec<f32> {
+        let px = model.config.sat_size[1] as u32;
+        rewag_train::eval::tile_descriptors(model, &self.city, &self.grid, px, 64)
+    }
+
+    /// Retrieval of `queries` road views at the model's view size, at
+    /// (FOV, condition, offsets: the pose-aware offset grid's side, see
+    /// `rewag_train::eval`), drawn from `seed`.
+    pub fn recall(
+        &self,
+        model: &Model,
+        tiles: &[f32],
+        queries: usize,
+        (fov, condition, offsets): (f64, Condition, usize),
+        seed: u64,
+    ) -> Recall {
+        let [h, w] = model.config.ground_size;
+        rewag_train::eval::recall(
+            model,
+            &self.city,
+            &self.grid,
+            tiles,
+            queries,
+            fov,
+            [w as u32, h as u32],
+            condition,
+            offsets,
+            &mut rand_pcg::Pcg64Mcg::seed_from_u64(seed),
+        )
+    }
+}
+
+/// A model's measurement noise in similarity units: the RMS gap between
+/// the best tile's score and the true tile's at the true pose, over
+/// `views` road views of the validation city (organic, seed 202, 2 km; no
+/// test city) at `fov` and `condition`, on its tiles centred every
+/// `stride` metres — the stride of the database the σ will be used with.
+pub fn measurement_noise(
+    model: &Model,
+    (fov, condition): (f64, Condition),
+    stride: f64,
+    views: usize,
+) -> Result<f64> {
+    let val = HeldOutCity::new(202, Style::Organic, 2000.0, stride)?;
+    let tiles = val.tiles(model);
+    Ok(val
+        .recall(
+            model,
+            &tiles,
+            views,
+            (fov, condition, rewag_train::eval::ISSUE_OFFSETS),
+            202,
+        )
+        .gap)
+}

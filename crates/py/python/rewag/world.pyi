@@ -1,0 +1,1 @@
+from ._rewag import City as City
