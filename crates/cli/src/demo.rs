@@ -54,6 +54,10 @@ pub struct DemoArgs {
     /// (`rewag calibrate --write`), or else the paper's 0.1.
     #[arg(long, allow_hyphen_values = true, value_parser = crate::args::positive)]
     similarity_sigma: Option<f64>,
+    /// Also log every frame to a Rerun recording file, `.rrd` (a build
+    /// with `--features rerun`).
+    #[arg(long, value_name = "FILE.rrd")]
+    rerun: Option<PathBuf>,
 }
 
 pub fn run(a: DemoArgs) -> Result<()> {
@@ -72,6 +76,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     ));
     filter.config(None, &drive_args)?;
     crate::args::writable_folder(&a.out)?;
+    crate::recording::check(a.rerun.clone().map(crate::recording::Sink::File).as_ref())?;
     let model = load_model(&model_path)?;
     let config = filter.config_for(&model, &drive_args)?;
     let city = City::new(CityConfig {
@@ -125,6 +130,8 @@ pub fn run(a: DemoArgs) -> Result<()> {
         out: Some(a.out.clone()),
         clouds: Vec::new(),
         start_time: chrono::DateTime::UNIX_EPOCH,
+        rerun: a.rerun.clone(),
+        rerun_connect: None,
     };
     let (steps, summary) = localize_and_write(
         &model,

@@ -357,6 +357,27 @@ pub struct OutputArgs {
     /// drive's date, e.g. 2011-09-26T00:00:00Z.
     #[arg(long, default_value = "1970-01-01T00:00:00Z", value_parser = crate::args::start_time)]
     pub start_time: chrono::DateTime<chrono::Utc>,
+    /// Also log every frame (camera, map, particles, metrics) to a Rerun
+    /// recording file, `.rrd` (a build with `--features rerun`).
+    #[arg(long, value_name = "FILE.rrd")]
+    pub rerun: Option<PathBuf>,
+    /// Or stream them to a running Rerun viewer, at this address (default
+    /// rerun+http://127.0.0.1:9876/proxy, where `rerun` listens).
+    #[arg(long, value_name = "URL", num_args = 0..=1, conflicts_with = "rerun",
+          default_missing_value = crate::recording::DEFAULT_VIEWER)]
+    pub rerun_connect: Option<String>,
+}
+
+impl OutputArgs {
+    /// Where the Rerun recording goes, if anywhere.
+    pub fn rerun_sink(&self) -> Option<crate::recording::Sink> {
+        use crate::recording::Sink;
+        match (&self.rerun, &self.rerun_connect) {
+            (Some(p), _) => Some(Sink::File(p.clone())),
+            (None, Some(u)) => Some(Sink::Viewer(u.clone())),
+            (None, None) => None,
+        }
+    }
 }
 
 #[derive(Args, Debug)]
@@ -552,7 +573,7 @@ pub fn run_frames(
     prior: Initialization,
     count: usize,
     mut frame: impl FnMut(usize) -> Result<FrameInput>,
-    mut each: impl FnMut(&Localizer, &StepRecord) -> Result<()>,
+    mut each: impl FnMut(&Localizer, &FrameInput, &StepRecord) -> Result<()>,
     quiet: bool,
 ) -> Result<Vec<StepRecord>> {
     let mut loc = Localizer::new(model, db, config, prior)?;
@@ -571,7 +592,7 @@ pub fn run_frames(
                 (k + 1) as f64 / start.elapsed().as_secs_f64().max(1e-9)
             );
         }
-        each(&loc, &r)?;
+        each(&loc, &f, &r)?;
         steps.push(r);
     }
     Ok(steps)
@@ -601,6 +622,8 @@ pub fn localize_and_write(
     let bounds = grid.bounds();
     let blank = RgbImage::from_pixel(768, 768, image::Rgb([90, 90, 90]));
     let map = map.unwrap_or(&blank);
+    let mut recording =
+        crate::recording::Recording::open(output.rerun_sink().as_ref(), *grid.frame())?;
     let steps = run_frames(
         model,
         db,
@@ -608,7 +631,10 @@ pub fn localize_and_write(
         prior,
         count,
         frame,
-        |loc, r| {
+        |loc, f, r| {
+            if let Some(rec) = &mut recording {
+                rec.frame(loc, f, r)?;
+            }
             if clouds.contains(&r.index) {
                 let p = loc.particles();
                 let mut weights = Vec::new();
@@ -632,6 +658,9 @@ pub fn localize_and_write(
         },
         false,
     )?;
+    if let Some(rec) = recording {
+        rec.finish()?;
+    }
     let o = out;
     let write = |name: &str, text: String| -> Result<()> {
         write_atomic(&o.join(name), text.as_bytes())
@@ -678,6 +707,7 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
     }
     let out = a.output.out.clone().context("--out is needed")?;
     crate::args::writable_folder(&out)?;
+    crate::recording::check(a.output.rerun_sink().as_ref())?;
     let model = load_model(&a.model)?;
     let config = a.filter.config_for(&model, &a.drive)?;
     let db = Database::open(&a.db)?;

@@ -11,6 +11,7 @@ mod demo;
 mod eval;
 mod grid;
 mod localize;
+mod recording;
 mod source;
 mod stream;
 mod train;
