@@ -2,7 +2,8 @@
 //! saw, with the shipped weights.
 
 use crate::db::{build_db, load_model};
-use crate::localize::{city_map, localize_and_write, DriveArgs, OutputArgs};
+use crate::flags::{DriveArgs, OutputArgs};
+use crate::localize::{city_map, localize_and_write};
 use crate::source::CitySource;
 use anyhow::{Context, Result};
 use clap::Args;
@@ -66,7 +67,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         .model
         .clone()
         .unwrap_or_else(|| default_model("synthetic-small.safetensors"));
-    let filter = crate::localize::FilterArgs::new(a.particles, a.similarity_sigma, a.seed);
+    let filter = crate::flags::FilterArgs::new(a.particles, a.similarity_sigma, a.seed);
     let drive_args = DriveArgs::from_spec(&rewag_eval::DriveSpec::synthetic(
         a.seed,
         a.frames,

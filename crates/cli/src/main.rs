@@ -9,6 +9,7 @@ mod calibrate;
 mod db;
 mod demo;
 mod eval;
+mod flags;
 mod grid;
 mod localize;
 mod recording;
