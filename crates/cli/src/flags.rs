@@ -268,11 +268,7 @@ impl FilterArgs {
     /// likelihood when its noise `compass_sigma` (degrees) is above
     /// [`TRUSTED_COMPASS_DEG`], else trusted.
     pub fn compass(&self, compass_sigma: Option<f64>) -> Compass {
-        match compass_sigma {
-            _ if self.no_compass => Compass::Absent,
-            Some(s) => Compass::of_noise(s),
-            None => Compass::Trusted,
-        }
+        Compass::of(self.no_compass, compass_sigma)
     }
 
     /// The localizer's settings for a model carrying the σ `model_sigma`

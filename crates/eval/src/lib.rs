@@ -322,11 +322,7 @@ impl Settings {
 
     /// The compass treatment of the drives.
     pub fn compass(&self) -> Compass {
-        match self.compass_sigma {
-            _ if self.no_compass => Compass::Absent,
-            Some(s) => Compass::of_noise(s),
-            None => Compass::Trusted,
-        }
+        Compass::of(self.no_compass, self.compass_sigma)
     }
 
     /// The localizer's settings for one drive, checked.

@@ -60,6 +60,17 @@ impl Compass {
         }
     }
 
+    /// The treatment of a run's compass: absent when there is none, else
+    /// as its noise in degrees says ([`Self::of_noise`]), trusted when the
+    /// noise is not known.
+    pub fn of(absent: bool, noise_deg: Option<f64>) -> Self {
+        match noise_deg {
+            _ if absent => Self::Absent,
+            Some(s) => Self::of_noise(s),
+            None => Self::Trusted,
+        }
+    }
+
     /// Whether each particle carries its own heading.
     pub fn per_particle(&self) -> bool {
         !matches!(self, Self::Trusted)
