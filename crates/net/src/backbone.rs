@@ -7,13 +7,12 @@
 //! as published.
 
 use crate::config::{ConvInit, Layer};
+use crate::conv_block::conv_block;
 use crate::weights::{init, NamedTensors, WeightError};
 use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::PaddingConfig2d;
-use burn::tensor::module::max_pool2d;
-use burn::tensor::ops::MaxPoolOptions;
-use burn::tensor::{activation::relu, Device, Tensor};
+use burn::tensor::{Device, Tensor};
 
 #[derive(Module, Debug)]
 pub struct ConvStack {
@@ -80,15 +79,18 @@ impl ConvStack {
     }
 
     /// [B, 3, H, W] → [B, C, H/r, W/r].
+    ///
+    /// Each convolution with its pool and ReLU runs as one fused block
+    /// ([`conv_block`]); its values equal burn's conv2d → max_pool2d →
+    /// relu to rounding (`tests/conv_block.rs`).
     pub fn forward(&self, mut x: Tensor<4>) -> Tensor<4> {
         for (conv, &pool) in self.convs.iter().zip(&self.pool_after) {
-            x = conv.forward(x);
-            // ReLU after the pool: max commutes with it exactly (values and
-            // gradients alike), on a quarter of the elements.
-            if pool {
-                x = max_pool2d(x, MaxPoolOptions::new([2, 2]));
-            }
-            x = relu(x);
+            let weight = conv.weight.val();
+            let bias = match &conv.bias {
+                Some(b) => b.val(),
+                None => Tensor::zeros([weight.dims()[0]], &weight.device()),
+            };
+            x = conv_block(x, weight, bias, pool);
         }
         x
     }

@@ -39,6 +39,8 @@
 
 pub mod backbone;
 pub mod config;
+pub mod conv_block;
+mod conv_kernel;
 mod model;
 pub mod preprocess;
 pub mod safa;
