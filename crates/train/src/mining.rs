@@ -119,7 +119,7 @@ impl Pool {
                 })
                 .max_by(|a, b| a.1.total_cmp(&b.1));
             if let Some((j, _)) = best {
-                ex.hard = self.tiles[j].2.clone();
+                ex.hard = Some(self.tiles[j].2.clone());
             }
         }
     }

@@ -140,12 +140,43 @@ pub struct Example {
     pub positive: RgbImage,
     /// (pose − positive tile centre) / T.
     pub positive_offset: [f64; 2],
-    pub semi: RgbImage,
+    /// Rendered when [`ExampleTiles::semi`] asks for it.
+    pub semi: Option<RgbImage>,
     pub semi_offset: [f64; 2],
     /// A hard negative: a nearby tile that does not contain the pose
     /// (centred one to two tile sides away), as the particles in the
-    /// neighbouring tiles are.
-    pub hard: RgbImage,
+    /// neighbouring tiles are. Rendered when [`ExampleTiles::hard`] asks
+    /// for it; mining puts its own there ([`crate::mining::Pool::mine`]).
+    pub hard: Option<RgbImage>,
+    /// Where the drawn hard negative is centred (the pose, for VIGOR).
+    pub hard_centre: Enu,
+}
+
+/// Which of an example's tiles besides the positive to render: a recipe
+/// whose loss has no semi-positive term, or whose hard negatives are
+/// mined, would throw them away — two of every three tiles rendered.
+/// Rendering draws nothing from the generator, so the batch is the same.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ExampleTiles {
+    pub semi: bool,
+    pub hard: bool,
+}
+
+impl ExampleTiles {
+    pub const ALL: Self = Self {
+        semi: true,
+        hard: true,
+    };
+}
+
+impl Example {
+    /// The hard negative, rendered at its drawn centre when nothing (a
+    /// renderer or mining) has put one there yet.
+    pub fn ensure_hard(&mut self, city: &City, cfg: &PairConfig) {
+        if self.hard.is_none() {
+            self.hard = Some(tile(city, cfg, self.hard_centre));
+        }
+    }
 }
 
 /// Whether a surface is part of a carriageway (where the vehicle drives).
@@ -218,13 +249,19 @@ pub fn anywhere_tile(city: &City, cfg: &PairConfig, rng: &mut impl Rng) -> Anywh
 }
 
 /// Draws one example at a random road position.
-pub fn example(city: &City, cfg: &PairConfig, rng: &mut impl Rng) -> Example {
+pub fn example(city: &City, cfg: &PairConfig, tiles: ExampleTiles, rng: &mut impl Rng) -> Example {
     let position = road_position(city, rng);
-    example_at(city, cfg, position, rng)
+    example_at(city, cfg, position, tiles, rng)
 }
 
 /// Draws one example at `position`: heading, condition and tile offsets.
-pub fn example_at(city: &City, cfg: &PairConfig, position: Enu, rng: &mut impl Rng) -> Example {
+pub fn example_at(
+    city: &City,
+    cfg: &PairConfig,
+    position: Enu,
+    tiles: ExampleTiles,
+    rng: &mut impl Rng,
+) -> Example {
     let t = cfg.tile_side;
     let heading = rng.random_range(0.0..std::f64::consts::TAU);
     let condition = cfg.conditions[rng.random_range(0..cfg.conditions.len().max(1))];
@@ -237,13 +274,9 @@ pub fn example_at(city: &City, cfg: &PairConfig, position: Enu, rng: &mut impl R
         cfg.ground_size[1],
     );
     let ground = cfg.ground_view(city, &cam, condition, rng);
-    let tile_at = |offset: [f64; 2]| {
-        tile(
-            city,
-            cfg,
-            Enu::new(position.x - offset[0] * t, position.y - offset[1] * t),
-        )
-    };
+    let centre =
+        |offset: [f64; 2]| Enu::new(position.x - offset[0] * t, position.y - offset[1] * t);
+    let tile_at = |offset: [f64; 2]| tile(city, cfg, centre(offset));
     let positive_offset = [rng.random_range(-0.25..0.25), rng.random_range(-0.25..0.25)];
     let semi_offset = loop {
         let o: [f64; 2] = [rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)];
@@ -263,9 +296,10 @@ pub fn example_at(city: &City, cfg: &PairConfig, position: Enu, rng: &mut impl R
         ground,
         positive: tile_at(positive_offset),
         positive_offset,
-        semi: tile_at(semi_offset),
+        semi: tiles.semi.then(|| tile_at(semi_offset)),
         semi_offset,
-        hard: tile_at(hard_offset),
+        hard: tiles.hard.then(|| tile_at(hard_offset)),
+        hard_centre: centre(hard_offset),
     }
 }
 
@@ -355,8 +389,9 @@ impl VigorExamples {
             positive_offset: rel(&s.positive),
             positive,
             semi_offset: rel(semi),
-            semi: read_rgb(&self.data.satellite_path(&s.city, &semi.tile))?,
-            hard: read_rgb(&self.data.satellite_path(&s.city, hard))?,
+            semi: Some(read_rgb(&self.data.satellite_path(&s.city, &semi.tile))?),
+            hard: Some(read_rgb(&self.data.satellite_path(&s.city, hard))?),
+            hard_centre: Enu::new(0.0, 0.0),
         })
     }
 }

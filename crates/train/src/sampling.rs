@@ -4,7 +4,7 @@
 //! ahead on a worker thread ([`Prefetch`]) or on the spot.
 
 use crate::pairs::{anywhere_tile, example, example_at, road_position, road_position_near};
-use crate::pairs::{AnywhereTile, Example};
+use crate::pairs::{AnywhereTile, Example, ExampleTiles};
 use crate::trainer::{ExampleSource, TrainConfig, TrainError};
 use image::RgbImage;
 use rand::SeedableRng;
@@ -101,6 +101,12 @@ pub fn batch_at(
         )),
         _ => None,
     };
+    // Mined hard negatives replace the drawn ones (rendered only where
+    // mining finds none: `train_step`).
+    let tiles = ExampleTiles {
+        semi: cfg.loss_at(step).uses_semis(),
+        hard: cfg.mining_pool == 0,
+    };
     (0..cfg.batch)
         .into_par_iter()
         .map(|i| {
@@ -117,9 +123,9 @@ pub fn batch_at(
                         Some(centre) => {
                             let half = cfg.batch_area / 2.0;
                             let p = road_position_near(city, centre, half, &mut rng);
-                            example_at(city, &cfg.pairs, p, &mut rng)
+                            example_at(city, &cfg.pairs, p, tiles, &mut rng)
                         }
-                        None => example(city, &cfg.pairs, &mut rng),
+                        None => example(city, &cfg.pairs, tiles, &mut rng),
                     };
                     (c, e)
                 }

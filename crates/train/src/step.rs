@@ -174,8 +174,16 @@ impl BatchImages {
         let tiles: Vec<_> = batch
             .iter()
             .map(|e| &e.positive)
-            .chain(batch.iter().filter(|_| semis).map(|e| &e.semi))
-            .chain(batch.iter().map(|e| &e.hard))
+            .chain(batch.iter().filter(|_| semis).map(|e| {
+                e.semi
+                    .as_ref()
+                    .expect("a loss with semi-positives renders them (sampling::batch_at)")
+            }))
+            .chain(batch.iter().map(|e| {
+                e.hard
+                    .as_ref()
+                    .expect("every hard negative is rendered or mined before the step")
+            }))
             .chain(anywhere.iter().map(|t| &t.image))
             .collect();
         Self {

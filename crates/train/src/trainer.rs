@@ -589,6 +589,11 @@ pub fn train_step(
         );
         times.mining = clock.elapsed().as_secs_f64();
     }
+    if let ExampleSource::Cities(cities) = source {
+        for (c, e) in &mut batch {
+            e.ensure_hard(&cities[*c], &cfg.pairs);
+        }
+    }
     let batch: Vec<Example> = batch.into_iter().map(|(_, e)| e).collect();
     let (model, loss) = optimize(
         model,

@@ -8,7 +8,9 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_geo::Enu;
 use rewag_net::{Model, NetConfig};
-use rewag_train::pairs::{example_at, on_road, tile, AnywhereTile, Example, PairConfig};
+use rewag_train::pairs::{
+    example_at, on_road, tile, AnywhereTile, Example, ExampleTiles, PairConfig,
+};
 use rewag_train::sampling::{anywhere_at, batch_at};
 use rewag_train::step::{scores, Negatives};
 use rewag_train::trainer::{ExampleSource, TrainConfig};
@@ -40,7 +42,7 @@ fn small_pairs() -> PairConfig {
 fn examples(city: &City, cfg: &PairConfig, poses: &[Enu], rng: &mut Pcg64Mcg) -> Vec<Example> {
     poses
         .iter()
-        .map(|&p| example_at(city, cfg, p, rng))
+        .map(|&p| example_at(city, cfg, p, ExampleTiles::ALL, rng))
         .collect()
 }
 
@@ -390,7 +392,12 @@ fn best_offset_negatives_take_the_best_cell() {
         let image = preprocess::batch(&[&e.ground], c.ground_size, c.normalization, &model.device);
         let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image)));
         // Columns: the hard negative, then the other examples' positives.
-        let tiles = std::iter::once(&e.hard).chain(
+        let tiles = std::iter::once(
+            e.hard
+                .as_ref()
+                .expect("ExampleTiles::ALL renders the hard negative"),
+        )
+        .chain(
             batch
                 .iter()
                 .enumerate()

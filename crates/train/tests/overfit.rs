@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_net::{Model, NetConfig};
 use rewag_train::loss::Trinomial;
-use rewag_train::pairs::{example, PairConfig};
+use rewag_train::pairs::{example, ExampleTiles, PairConfig};
 use rewag_train::step::{loss, Loss, Negatives};
 use rewag_world::{City, CityConfig, Style};
 
@@ -31,7 +31,9 @@ fn adam_steps_on_one_batch_lower_both_losses() {
         ground_size: [64, 32],
         ..PairConfig::default()
     };
-    let batch: Vec<_> = (0..4).map(|_| example(&city, &cfg, &mut rng)).collect();
+    let batch: Vec<_> = (0..4)
+        .map(|_| example(&city, &cfg, ExampleTiles::ALL, &mut rng))
+        .collect();
     let mut config = NetConfig::small();
     config.sat_size = [64, 64];
     config.ground_size = [32, 64];

@@ -16,7 +16,11 @@ fn content(input: &StepInput) -> u64 {
         }
     };
     for (_, e) in &input.batch {
-        for img in [&e.ground, &e.positive, &e.semi, &e.hard] {
+        let tiles = [&e.semi, &e.hard];
+        for img in [&e.ground, &e.positive]
+            .into_iter()
+            .chain(tiles.into_iter().flatten())
+        {
             eat(img.as_raw());
         }
     }
@@ -91,4 +95,35 @@ fn a_dropped_prefetch_stops_its_worker() {
         let prefetch = Prefetch::start(scope, &cfg, &source, 0..1_000_000, 1);
         assert_eq!(prefetch.next().unwrap().unwrap().step, 0);
     });
+}
+
+#[test]
+fn tiles_a_recipe_throws_away_are_not_rendered_and_the_rest_is_unchanged() {
+    // Semi-positives scored, hard negatives drawn: every tile rendered.
+    let every = TrainConfig {
+        semi_positive_triplets: true,
+        ..small(4, 32)
+    };
+    // No semi-positive term and mined hard negatives: neither rendered.
+    let lean = TrainConfig {
+        mining_pool: 16,
+        ..small(4, 32)
+    };
+    let source = ExampleSource::open(&every).unwrap();
+    let ExampleSource::Cities(cities) = &source else {
+        unreachable!("synthetic recipe")
+    };
+    for step in [0, 5] {
+        let full = StepInput::render(&every, &source, step).unwrap();
+        let mut part = StepInput::render(&lean, &source, step).unwrap();
+        assert_eq!(batch_digest(&full.batch), batch_digest(&part.batch));
+        for ((c, f), (_, p)) in full.batch.iter().zip(&mut part.batch) {
+            assert!(f.semi.is_some() && f.hard.is_some());
+            assert!(p.semi.is_none() && p.hard.is_none());
+            assert_eq!((&f.ground, &f.positive), (&p.ground, &p.positive));
+            // Where mining finds no tile, the drawn one is rendered late: the same.
+            p.ensure_hard(&cities[*c], &lean.pairs);
+            assert_eq!(f.hard, p.hard);
+        }
+    }
 }

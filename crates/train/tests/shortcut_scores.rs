@@ -11,7 +11,7 @@ use burn::tensor::{Device, Tensor};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_net::{Model, NetConfig, PoseEncoding};
-use rewag_train::pairs::{anywhere_tile, example, PairConfig};
+use rewag_train::pairs::{anywhere_tile, example, ExampleTiles, PairConfig};
 use rewag_train::step::{loss_of, scores_of, BatchImages, BatchScores, Loss, Negatives, Scoring};
 use rewag_world::{City, CityConfig, Style};
 
@@ -47,7 +47,9 @@ fn batch() -> Batch {
     };
     let mut rng = Pcg64Mcg::seed_from_u64(5);
     Batch {
-        examples: (0..5).map(|_| example(&city, &pairs, &mut rng)).collect(),
+        examples: (0..5)
+            .map(|_| example(&city, &pairs, ExampleTiles::ALL, &mut rng))
+            .collect(),
         anywhere: (0..2)
             .map(|_| anywhere_tile(&city, &pairs, &mut rng))
             .collect(),

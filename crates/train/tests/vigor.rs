@@ -70,7 +70,10 @@ fn training_reads_a_vigor_dataset() {
             "{:?}",
             e.semi_offset
         );
-        assert!(e.positive != e.hard, "the hard negative is another tile");
+        assert!(
+            Some(&e.positive) != e.hard.as_ref(),
+            "the hard negative is another tile"
+        );
     }
 
     // A few steps of the real loop on it.
