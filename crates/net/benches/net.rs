@@ -3,19 +3,22 @@
 //! channels, 8 heads, 4096-d descriptors); the ratio of the two medians is
 //! the speed-up. (b) Backbone forward passes: a 1×3×320×160 ground crop and
 //! a 1×3×320×320 tile through VGG-16 and through the small backbone.
-//! (c) Training's layers on the small backbone's first feature map of a
-//! training batch (32 tiles × 16 channels × 64 × 64): forward and backward
-//! of the 2 × 2 max-pool, of the 3 × 3 convolution that makes it (from the
-//! 32 × 3 × 64 × 64 input, with its ReLU), and of a ReLU alone (the
-//! reference: one element-wise pass each way).
+//! (c) The small backbone's first block on a training batch (32 tiles,
+//! 3 → 16 channels at 64 × 64, 3 × 3 convolution, 2 × 2 max-pool, ReLU),
+//! forward and backward: burn's own operations against the fused block
+//! (`conv_block`), with a ReLU alone on its 32 × 16 × 64 × 64 feature map
+//! as the reference (one element-wise pass each way). (d) The same for
+//! inference on VGG-16's second block on a 320 × 160 crop.
 
 use burn::tensor::{Device, Tensor, TensorData};
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use rewag_net::backbone::ConvStack;
+use rewag_net::conv_block::conv_block;
 use rewag_net::shortcut::{similarities, FrameScorer, Headings, ParticlePoses, TileCache};
-use rewag_net::{Backbone, ConvInit, Model, NetConfig};
+use rewag_net::weights::NamedTensors;
+use rewag_net::{Backbone, ConvInit, Layer, Model, NetConfig};
 use std::hint::black_box;
 
 fn noise<const D: usize>(shape: [usize; D], rng: &mut Pcg64Mcg, device: &Device) -> Tensor<D> {
@@ -122,30 +125,75 @@ fn backbones(c: &mut Criterion) {
     g.sample_size(10);
     for (name, backbone) in [("vgg16", Backbone::Vgg16), ("small", Backbone::small())] {
         let stack = ConvStack::new(&backbone.layers(), ConvInit::Torch, &device, &mut rng);
+        let unfused = burn_stack(&stack, &backbone.layers(), &device);
         for (what, h, w) in [("ground-320x160", 320, 160), ("tile-320x320", 320, 320)] {
             let x = noise([1, 3, h, w], &mut rng, &device);
             g.bench_function(format!("{name}/{what}"), |b| {
                 b.iter(|| black_box(stack.forward(x.clone()).into_data()))
+            });
+            // The same weights through burn's own operations (before the fused block).
+            g.bench_function(format!("{name}/{what}/burn-ops"), |b| {
+                b.iter(|| {
+                    let y = unfused.iter().fold(x.clone(), |x, (w, bias, pool)| {
+                        burn_block(x, w.clone(), bias.clone(), *pool)
+                    });
+                    black_box(y.into_data())
+                })
             });
         }
     }
     g.finish();
 }
 
+/// burn's own conv2d (padding 1) + bias → max-pool 2×2 (when `pool`) →
+/// ReLU: what the fused [`conv_block`] replaces.
+fn burn_block(x: Tensor<4>, weight: Tensor<4>, bias: Tensor<1>, pool: bool) -> Tensor<4> {
+    use burn::tensor::activation::relu;
+    use burn::tensor::module::{conv2d, max_pool2d};
+    use burn::tensor::ops::{ConvOptions, MaxPoolOptions};
+    let options = ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
+    let y = conv2d(x, weight, Some(bias), options);
+    relu(if pool {
+        max_pool2d(y, MaxPoolOptions::new([2, 2]))
+    } else {
+        y
+    })
+}
+
+/// A stack's weights, each convolution with whether a pool follows it.
+fn burn_stack(
+    stack: &ConvStack,
+    layers: &[Layer],
+    device: &Device,
+) -> Vec<(Tensor<4>, Tensor<1>, bool)> {
+    let mut named = NamedTensors::default();
+    stack.export("", &mut named);
+    let (mut ch, mut n, mut out) = (3, 0, Vec::new());
+    for l in layers {
+        match *l {
+            Layer::Conv(c) => {
+                let w = named.get4(&format!("features.{n}.weight"), [c, ch, 3, 3], device);
+                let b = named.get1(&format!("features.{n}.bias"), [c], device);
+                out.push((w.unwrap(), b.unwrap(), false));
+                (ch, n) = (c, n + 2);
+            }
+            Layer::Pool => {
+                out.last_mut().expect("a pool follows a convolution").2 = true;
+                n += 1;
+            }
+        }
+    }
+    out
+}
+
 fn training_layers(c: &mut Criterion) {
     use burn::tensor::activation::relu;
-    use burn::tensor::module::max_pool2d;
-    use burn::tensor::ops::MaxPoolOptions;
     let device = Device::flex().autodiff();
     let mut rng = Pcg64Mcg::seed_from_u64(5);
     let x = noise([32, 16, 64, 64], &mut rng, &device);
-    let conv = ConvStack::new(
-        &[rewag_net::config::Layer::Conv(16)],
-        ConvInit::Torch,
-        &device,
-        &mut rng,
-    );
     let input = noise([32, 3, 64, 64], &mut rng, &device);
+    let weight = noise([16, 3, 3, 3], &mut rng, &device).require_grad();
+    let bias = noise([16], &mut rng, &device).require_grad();
     let mut g = c.benchmark_group("training-layer-32x16x64x64");
     g.sample_size(10);
     let mut run = |name: &str, f: &dyn Fn(Tensor<4>) -> Tensor<4>, x: &Tensor<4>| {
@@ -160,17 +208,42 @@ fn training_layers(c: &mut Criterion) {
     };
     run("relu/forward+backward", &|x| relu(x), &x);
     run(
-        "max-pool-2x2/forward+backward",
-        &|x| max_pool2d(x, MaxPoolOptions::new([2, 2])),
-        &x,
+        "conv-3x3-3-to-16+pool+relu-burn/forward+backward",
+        &|x| burn_block(x, weight.clone(), bias.clone(), true),
+        &input,
     );
     run(
-        "conv-3x3-3-to-16+relu/forward+backward",
-        &|x| conv.forward(x),
+        "conv-3x3-3-to-16+pool+relu-fused/forward+backward",
+        &|x| conv_block(x, weight.clone(), bias.clone(), true),
         &input,
     );
     g.finish();
 }
 
-criterion_group!(benches, shortcut_vs_direct, backbones, training_layers);
+/// VGG-16's second block (64 → 64 channels, then its first pool) on a
+/// 320 × 160 ground crop, inference: burn's operations against the fused block.
+fn inference_block(c: &mut Criterion) {
+    let device = Device::flex();
+    let mut rng = Pcg64Mcg::seed_from_u64(6);
+    let x = noise([1, 64, 320, 160], &mut rng, &device);
+    let weight = noise([64, 64, 3, 3], &mut rng, &device).mul_scalar(0.05);
+    let bias = noise([64], &mut rng, &device);
+    let mut g = c.benchmark_group("inference-block-1x64x320x160");
+    g.sample_size(10);
+    g.bench_function("conv-64-to-64+pool+relu-burn", |b| {
+        b.iter(|| black_box(burn_block(x.clone(), weight.clone(), bias.clone(), true).into_data()))
+    });
+    g.bench_function("conv-64-to-64+pool+relu-fused", |b| {
+        b.iter(|| black_box(conv_block(x.clone(), weight.clone(), bias.clone(), true).into_data()))
+    });
+    g.finish();
+}
+
+criterion_group!(
+    benches,
+    shortcut_vs_direct,
+    backbones,
+    training_layers,
+    inference_block
+);
 criterion_main!(benches);
