@@ -72,3 +72,16 @@ fn link_targets_are_found_in_links_and_images() {
     let targets: Vec<&str> = t.iter().map(|(_, s)| s.as_str()).collect();
     assert_eq!(targets, ["docs/a.md", "b.png#x", "http://x"]);
 }
+
+/// The README is a manual, not a log: detail goes to docs/ (issue #23).
+#[test]
+fn the_readme_stays_within_350_lines() {
+    let path = root().join("README.md");
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
+    let lines = text.lines().count();
+    assert!(
+        lines <= 350,
+        "README.md has {lines} lines; move detail into docs/ (at most 350)"
+    );
+}
