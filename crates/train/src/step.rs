@@ -456,7 +456,9 @@ pub enum Scoring {
     Direct,
 }
 
-/// The scores of a batch, its semi-positives included (see [`scores_of`]).
+/// The scores of a batch (see [`scores_of`]), its semi-positives included
+/// when its examples carry them (a batch rendered for a loss without them
+/// does not: `ExampleTiles`).
 pub fn scores(
     model: &Model,
     batch: &[Example],
@@ -464,7 +466,8 @@ pub fn scores(
     negatives: Negatives,
     rng: &mut impl Rng,
 ) -> BatchScores {
-    let images = BatchImages::new(model, batch, anywhere, true);
+    let semis = batch.iter().all(|e| e.semi.is_some());
+    let images = BatchImages::new(model, batch, anywhere, semis);
     scores_of(
         model,
         images,
