@@ -17,8 +17,7 @@ use rand_pcg::Pcg64Mcg;
 use rewag_net::backbone::ConvStack;
 use rewag_net::conv_block::conv_block;
 use rewag_net::shortcut::{similarities, FrameScorer, Headings, ParticlePoses, TileCache};
-use rewag_net::weights::NamedTensors;
-use rewag_net::{Backbone, ConvInit, Layer, Model, NetConfig};
+use rewag_net::{Backbone, ConvInit, Model, NetConfig};
 use std::hint::black_box;
 
 fn noise<const D: usize>(shape: [usize; D], rng: &mut Pcg64Mcg, device: &Device) -> Tensor<D> {
@@ -125,7 +124,7 @@ fn backbones(c: &mut Criterion) {
     g.sample_size(10);
     for (name, backbone) in [("vgg16", Backbone::Vgg16), ("small", Backbone::small())] {
         let stack = ConvStack::new(&backbone.layers(), ConvInit::Torch, &device, &mut rng);
-        let unfused = burn_stack(&stack, &backbone.layers(), &device);
+        let unfused: Vec<_> = stack.blocks().collect();
         for (what, h, w) in [("ground-320x160", 320, 160), ("tile-320x320", 320, 320)] {
             let x = noise([1, 3, h, w], &mut rng, &device);
             g.bench_function(format!("{name}/{what}"), |b| {
@@ -158,32 +157,6 @@ fn burn_block(x: Tensor<4>, weight: Tensor<4>, bias: Tensor<1>, pool: bool) -> T
     } else {
         y
     })
-}
-
-/// A stack's weights, each convolution with whether a pool follows it.
-fn burn_stack(
-    stack: &ConvStack,
-    layers: &[Layer],
-    device: &Device,
-) -> Vec<(Tensor<4>, Tensor<1>, bool)> {
-    let mut named = NamedTensors::default();
-    stack.export("", &mut named);
-    let (mut ch, mut n, mut out) = (3, 0, Vec::new());
-    for l in layers {
-        match *l {
-            Layer::Conv(c) => {
-                let w = named.get4(&format!("features.{n}.weight"), [c, ch, 3, 3], device);
-                let b = named.get1(&format!("features.{n}.bias"), [c], device);
-                out.push((w.unwrap(), b.unwrap(), false));
-                (ch, n) = (c, n + 2);
-            }
-            Layer::Pool => {
-                out.last_mut().expect("a pool follows a convolution").2 = true;
-                n += 1;
-            }
-        }
-    }
-    out
 }
 
 fn training_layers(c: &mut Criterion) {

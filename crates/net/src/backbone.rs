@@ -83,16 +83,26 @@ impl ConvStack {
     /// Each convolution with its pool and ReLU runs as one fused block
     /// ([`conv_block`]); its values equal burn's conv2d → max_pool2d →
     /// relu to rounding (`tests/conv_block.rs`).
-    pub fn forward(&self, mut x: Tensor<4>) -> Tensor<4> {
-        for (conv, &pool) in self.convs.iter().zip(&self.pool_after) {
-            let weight = conv.weight.val();
-            let bias = match &conv.bias {
-                Some(b) => b.val(),
-                None => Tensor::zeros([weight.dims()[0]], &weight.device()),
-            };
-            x = conv_block(x, weight, bias, pool);
-        }
-        x
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        self.blocks().fold(x, |x, (weight, bias, pool)| {
+            conv_block(x, weight, bias, pool)
+        })
+    }
+
+    /// Each convolution's weight and bias (zeros when it has none) with
+    /// whether a pool follows it: the blocks [`Self::forward`] runs.
+    pub fn blocks(&self) -> impl Iterator<Item = (Tensor<4>, Tensor<1>, bool)> + '_ {
+        self.convs
+            .iter()
+            .zip(&self.pool_after)
+            .map(|(conv, &pool)| {
+                let weight = conv.weight.val();
+                let bias = match &conv.bias {
+                    Some(b) => b.val(),
+                    None => Tensor::zeros([weight.dims()[0]], &weight.device()),
+                };
+                (weight, bias, pool)
+            })
     }
 
     /// Weights as `features.N.weight` / `features.N.bias`.
