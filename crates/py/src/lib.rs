@@ -51,6 +51,14 @@ impl Model {
         (h, w)
     }
 
+    /// The satellite tile size the network takes, (height, width): render
+    /// tiles at this size to get a database's descriptors exactly.
+    #[getter]
+    fn tile_size(&self) -> (usize, usize) {
+        let [h, w] = self.inner.config.sat_size;
+        (h, w)
+    }
+
     /// The similarity σ stored in the model file (`rewag calibrate`), if any.
     #[getter]
     fn similarity_sigma(&self) -> Option<f64> {

@@ -131,7 +131,7 @@ def test_descriptors_and_similarity_agree_with_the_database(model, city, db):
     # The tile's centre, as the database grid places it.
     dx, dy = offset
     cx, cy = frame["east"] - dx * 60.0, frame["north"] - dy * 60.0
-    tile = city.render_tile(cx, cy, 60.0, 64)
+    tile = city.render_tile(cx, cy, 60.0, model.tile_size[1])
     ours = model.tile_descriptors(np.stack([tile]))[0]
     assert np.allclose(ours, stored[index], atol=1e-5)
     assert abs(np.linalg.norm(ours) - 1.0) < 1e-4

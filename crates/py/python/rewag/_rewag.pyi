@@ -20,6 +20,9 @@ class Model:
     def ground_size(self) -> Tuple[int, int]:
         """(height, width) of the ground view the network takes."""
     @property
+    def tile_size(self) -> Tuple[int, int]:
+        """(height, width) of the satellite tile the network takes."""
+    @property
     def similarity_sigma(self) -> Optional[float]: ...
     def ground_descriptor(self, image: Image) -> npt.NDArray[np.float32]:
         """The frame's descriptor at pose u = 0 (length D)."""
