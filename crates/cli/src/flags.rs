@@ -300,10 +300,7 @@ impl FilterArgs {
         }
         config.filter.tempering_ess = self.tempering_ess;
         if self.multinomial_every_step {
-            config.filter.resampling = rewag_filter::ResamplePolicy {
-                scheme: rewag_filter::Scheme::Multinomial,
-                ess_threshold: None,
-            };
+            config.filter.resampling = rewag_filter::ResamplePolicy::rewag();
         }
         config
             .validate()

@@ -343,10 +343,7 @@ impl Settings {
         );
         config.filter.tempering_ess = self.tempering_ess;
         if multinomial {
-            config.filter.resampling = rewag_filter::ResamplePolicy {
-                scheme: rewag_filter::Scheme::Multinomial,
-                ess_threshold: None,
-            };
+            config.filter.resampling = rewag_filter::ResamplePolicy::rewag();
         }
         config
             .validate()
