@@ -2,8 +2,9 @@
 //! split as `DESIGN.md` §8 budgets it: the ground backbone (once per
 //! frame), the shortcut (tile lookup and a dot product per particle) and
 //! the filter (motion, weights, resampling, estimate), plus the whole
-//! `Localizer::step`. The shipped model (`models/synthetic-small.safetensors`)
-//! over a 1.8 km synthetic city (900 tiles).
+//! `Localizer::step`. The shipped model (`models/synthetic-small.safetensors`,
+//! or the model file `REWAG_BENCH_MODEL` names, to compare two in one
+//! session) over a 1.8 km synthetic city (900 tiles).
 //!
 //! `shortcut/half-stride` scores the same particles against a database of
 //! the same 60 m tiles centred every 30 m (four times the tiles, overlapping
@@ -34,10 +35,12 @@ use std::path::Path;
 const PARTICLES: usize = 30_000;
 
 fn bench_frame(c: &mut Criterion) {
-    let path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/synthetic-small.safetensors");
+    let path = std::env::var_os("REWAG_BENCH_MODEL").map_or_else(
+        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/synthetic-small.safetensors"),
+        std::path::PathBuf::from,
+    );
     let model = Model::load(&path, None, &Device::flex())
-        .unwrap_or_else(|e| panic!("the bench needs the shipped model: {e}"));
+        .unwrap_or_else(|e| panic!("the bench needs a model, {}: {e}", path.display()));
     let city = City::new(CityConfig {
         seed: 7,
         style: Style::Grid,
