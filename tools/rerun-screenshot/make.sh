@@ -28,10 +28,16 @@ port=9090
 "$venv/bin/rerun" --serve-web --web-viewer-port "$port" "$rrd" >"$work/viewer.log" 2>&1 &
 viewer=$!
 trap 'kill $viewer 2>/dev/null || true' EXIT
+up=
 for _ in $(seq 50); do
-  curl -sf "http://127.0.0.1:$port" >/dev/null && break
+  curl -sf "http://127.0.0.1:$port" >/dev/null && up=1 && break
   sleep 0.2
 done
+if [ -z "$up" ]; then
+  echo "the Rerun web viewer did not answer on port $port within 10 s; its log:" >&2
+  cat "$work/viewer.log" >&2
+  exit 1
+fi
 url="http://127.0.0.1:$port/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy&renderer=webgl"
 NODE_PATH="$work/node_modules" node tools/rerun-screenshot/shot.js "$url" "$out"
 echo "wrote $out"

@@ -61,6 +61,19 @@ pub struct LocalizeArgs {
     queue: crate::stream::Queue,
 }
 
+/// Per-particle headings converge far more often on overlapping tiles
+/// (docs/experiments/no-compass.md): say so when the database has none.
+fn note_plain_grid(config: &LocalizerConfig, db: &Database) {
+    let grid = db.grid();
+    if config.compass.per_particle() && grid.stride() >= grid.tile_side() {
+        eprintln!(
+            "note: without a trusted compass, a database of overlapping tiles converges far more often \
+             (build-db --tile-stride {:.0}: 59 of 60 drives against 47 of 60; docs/live-vehicle.md)",
+            grid.tile_side() / 2.0
+        );
+    }
+}
+
 /// `localize --stream`: the model, database and prior as for a batch run,
 /// then frames from stdin until it ends.
 fn run_stream(a: LocalizeArgs) -> Result<()> {
@@ -68,6 +81,7 @@ fn run_stream(a: LocalizeArgs) -> Result<()> {
     let config = a.filter.config_for(&model, &a.drive)?;
     let db = Database::open(&a.db)?;
     db.check_model(&model)?;
+    note_plain_grid(&config, &db);
     let grid = *db.grid();
     let prior = a.prior.initialization(&grid, None)?;
     let mut loc = Localizer::new(&model, &db, &config, prior)?;
@@ -351,6 +365,7 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
     let config = a.filter.config_for(&model, &a.drive)?;
     let db = Database::open(&a.db)?;
     db.check_model(&model)?;
+    note_plain_grid(&config, &db);
     if !db.meta().blank.is_empty() {
         eprintln!(
             "warning: {} of {} tiles of {} have no imagery: a frame tells nothing about a particle there",

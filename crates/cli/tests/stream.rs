@@ -267,6 +267,12 @@ fn without_a_compass_a_seeded_drive_converges_and_finds_its_heading() {
         .concat(),
     );
     ok(&run);
+    // The plain grid converges less often without a compass: the run says so.
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("build-db --tile-stride 30"),
+        "no overlap note: {stderr}"
+    );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert!(
