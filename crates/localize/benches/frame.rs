@@ -114,19 +114,24 @@ fn bench_frame(c: &mut Criterion) {
             .map(|i| (i as f64 * 0.618).rem_euclid(std::f64::consts::TAU))
             .collect(),
     );
-    group.bench_function("shortcut/per-particle-headings", |b| {
-        b.iter(|| {
-            let mut m = TileMeasurement::new(
-                &db,
-                &scorer,
-                None,
-                SimilarityModel::Gaussian { sigma: 0.1 },
-                &mut buffers,
-            );
-            m.log_likelihoods(&own, &mut out);
-            black_box(&out);
-        })
-    });
+    for (name, db) in [
+        ("shortcut/per-particle-headings", &db),
+        ("shortcut/per-particle-headings/half-stride", &half_stride),
+    ] {
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let mut m = TileMeasurement::new(
+                    db,
+                    &scorer,
+                    None,
+                    SimilarityModel::Gaussian { sigma: 0.1 },
+                    &mut buffers,
+                );
+                m.log_likelihoods(&own, &mut out);
+                black_box(&out);
+            })
+        });
+    }
     // The filter bench scores the plain database's similarities.
     TileMeasurement::new(
         &db,
@@ -174,6 +179,11 @@ fn bench_frame(c: &mut Criterion) {
     };
     group.bench_function("whole-step/no-compass", |b| {
         b.iter(|| black_box(loc_nc.step(&frame_nc).unwrap()))
+    });
+    // The overlapping grid that no-compass localization wants (docs/live-vehicle.md).
+    let mut loc_nc_half = Localizer::new(&model, &half_stride, &no_compass, prior.clone()).unwrap();
+    group.bench_function("whole-step/no-compass/half-stride", |b| {
+        b.iter(|| black_box(loc_nc_half.step(&frame_nc).unwrap()))
     });
     group.bench_function("reference/copy-particles", |b| {
         b.iter(|| black_box(particles.clone()))

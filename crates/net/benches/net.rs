@@ -125,7 +125,11 @@ fn backbones(c: &mut Criterion) {
     for (name, backbone) in [("vgg16", Backbone::Vgg16), ("small", Backbone::small())] {
         let stack = ConvStack::new(&backbone.layers(), ConvInit::Torch, &device, &mut rng);
         let unfused: Vec<_> = stack.blocks().collect();
-        for (what, h, w) in [("ground-320x160", 320, 160), ("tile-320x320", 320, 320)] {
+        for (what, h, w) in [
+            ("ground-128x64", 64, 128),
+            ("ground-320x160", 320, 160),
+            ("tile-320x320", 320, 320),
+        ] {
             let x = noise([1, 3, h, w], &mut rng, &device);
             g.bench_function(format!("{name}/{what}"), |b| {
                 b.iter(|| black_box(stack.forward(x.clone()).into_data()))
