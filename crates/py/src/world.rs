@@ -170,8 +170,11 @@ impl City {
 /// Builds the database of every 60 m tile of `city` with `model` into
 /// `out` (resuming an interrupted build), calling `progress(done, total)`
 /// after each batch; the GIL is released while tiles are computed.
+/// `tile_stride` (metres, default the tile side) as `build-db
+/// --tile-stride`: 30 makes the tiles overlap, which localization without
+/// a compass wants.
 #[pyfunction]
-#[pyo3(signature = (model, city, out, progress=None, batch=64))]
+#[pyo3(signature = (model, city, out, progress=None, batch=64, tile_stride=None))]
 pub fn build_db(
     py: Python<'_>,
     model: &Model,
@@ -179,12 +182,14 @@ pub fn build_db(
     out: PathBuf,
     progress: Option<Py<PyAny>>,
     batch: usize,
+    tile_stride: Option<f64>,
 ) -> PyResult<Database> {
     if batch == 0 {
         return Err(PyValueError::new_err("batch must be at least 1"));
     }
-    let grid = TileGrid::new(*city.inner.area(), TileGrid::DEFAULT_TILE_SIDE)
-        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let side = TileGrid::DEFAULT_TILE_SIDE;
+    let grid = TileGrid::with_stride(*city.inner.area(), side, tile_stride.unwrap_or(side))
+        .map_err(|e| PyValueError::new_err(format!("tile_stride: {e}")))?;
     let (m, c) = (&model.inner, &city.inner);
     let options = rewag_db::BuildOptions {
         tile_px: m.config.sat_size[1] as u32,

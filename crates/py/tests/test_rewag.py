@@ -46,6 +46,25 @@ def db(model, city, tmp_path_factory):
     return built, out
 
 
+def test_build_db_takes_the_cli_tile_stride(model, tmp_path):
+    """tile_stride=30 gives the CLI's overlapping grid (four times the
+    tiles of a small city, near enough); a stride above the side is refused."""
+    small = rewag.City(11, "grid", 0.3)
+    plain = rewag.build_db(model, small, tmp_path / "plain.rwdb")
+    half = rewag.build_db(model, small, tmp_path / "half.rwdb", tile_stride=30.0)
+    assert len(plain) == 5 * 5
+    assert len(half) == 10 * 10
+    cli = tmp_path / "cli.rwdb"
+    subprocess.run(
+        [str(CLI), "build-db", "--model", str(MODEL), "--out", str(cli),
+         "--city", "11", "--size-km", "0.3", "--tile-stride", "30"],
+        check=True, capture_output=True,
+    )
+    np.testing.assert_allclose(rewag.Database.open(cli).descriptors, half.descriptors, atol=1e-6)
+    with pytest.raises(ValueError, match="tile_stride"):
+        rewag.build_db(model, small, tmp_path / "gaps.rwdb", tile_stride=90.0)
+
+
 def test_localization_equals_the_cli(model, city, db, tmp_path):
     """A drive localized through the Python API gives the CLI's track on the
     same city, drive, prior and seed (track.csv has three decimals)."""

@@ -142,8 +142,12 @@ def build_db(
     out: Union[str, PathLike],
     progress: Optional[Callable[[int, int], object]] = None,
     batch: int = 64,
+    tile_stride: Optional[float] = None,
 ) -> Database:
-    """Every 60 m tile of `city` into a database file; releases the GIL."""
+    """Every 60 m tile of `city` into a database file; releases the GIL.
+
+    `tile_stride` metres between tile centres (default 60, no overlap); 30,
+    overlapping tiles, is what `compass="none"` localization wants."""
 
 def run(
     experiment: Literal["c1", "c3", "boston", "kitti", "pose", "resampling", "fancy-pca"],
