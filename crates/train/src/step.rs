@@ -86,7 +86,7 @@ impl Loss {
 /// random offset (as a particle in a wrong tile would see them): its own
 /// hard negative (a nearby tile), every other example's positive tile and
 /// the batch's tiles from anywhere in its city; optionally its own positive
-/// tile at a wrong offset ([`Negatives`]).
+/// tile at a wrong offset, and at a wrong heading ([`Negatives`]).
 pub struct BatchScores {
     pub pos: Tensor<1>,
     /// Absent where the batch's images left the semi-positive tiles out
@@ -124,6 +124,12 @@ pub struct Negatives {
     /// input has the offset: the pairs that teach it to place the camera
     /// within its tile, as the particles of the true tile must be told apart.
     pub wrong_offset: bool,
+    /// Also each positive tile seen at its true offset but a heading at
+    /// least [`WRONG_HEADING_DEG`] off, for models whose pose input has the
+    /// heading: the pairs that teach it to tell headings apart, as the
+    /// particles of a filter without a compass must be
+    /// (docs/experiments/no-compass.md).
+    pub wrong_heading: bool,
     /// Score each tile-level negative (the hard one and the in-batch ones)
     /// at one offset in each cell of a 3 × 3 grid over the tile and keep the
     /// best, for models whose pose input has the offset: a wrong tile as the
@@ -138,6 +144,21 @@ const OFFSET_CELLS: usize = 3;
 /// Least distance (tile sides, either axis) of a wrong-offset negative's
 /// offset from the true one.
 pub const WRONG_OFFSET: f64 = 0.35;
+
+/// Least difference (degrees) of a wrong-heading negative's heading from
+/// the true one.
+pub const WRONG_HEADING_DEG: f64 = 30.0;
+
+/// A heading (radians) at least [`WRONG_HEADING_DEG`] from `truth`, either way.
+fn wrong_heading(truth: f64, rng: &mut impl Rng) -> f64 {
+    let least = WRONG_HEADING_DEG.to_radians();
+    let turn = rng.random_range(least..std::f64::consts::PI);
+    if rng.random_bool(0.5) {
+        truth + turn
+    } else {
+        truth - turn
+    }
+}
 
 /// An in-tile offset in [−½, ½]² at least [`WRONG_OFFSET`] from `truth`.
 fn wrong_offset(truth: [f64; 2], rng: &mut impl Rng) -> [f64; 2] {
@@ -197,7 +218,8 @@ impl BatchImages {
 /// What a batch scores: for each example the same number N of poses, each
 /// against one tile, in the order positive, semi-positive, each tile-level
 /// negative k times (the hard one, the other examples' positives, the
-/// anywhere tiles), then the wrong offset; and which negatives are true.
+/// anywhere tiles), then the wrong offset, then the wrong heading; and
+/// which negatives are true.
 struct Plan {
     /// Poses per example N.
     n: usize,
@@ -206,11 +228,12 @@ struct Plan {
     /// Tile-level negatives per example.
     tn: usize,
     wrong: bool,
+    turned: bool,
     /// [B·N] poses and tiles (indices into the layout with semi-positives:
     /// positives 0..B, semi-positives B..2B, hard 2B..3B, anywhere 3B..).
     poses: Vec<[f32; 4]>,
     targets: Vec<usize>,
-    /// [B·M], M = tn (+1 with the wrong offset).
+    /// [B·M], M = tn (+1 with the wrong offset, +1 with the wrong heading).
     valid: Vec<f32>,
 }
 
@@ -227,6 +250,7 @@ impl Plan {
         let tile_side = negatives.tile_side;
         let offset_aware = c.pose.uses_offset();
         let wrong = negatives.wrong_offset && offset_aware;
+        let turned = negatives.wrong_heading && c.pose.dim() > 0;
         let k = if negatives.best_offset && offset_aware {
             OFFSET_CELLS * OFFSET_CELLS
         } else {
@@ -234,9 +258,10 @@ impl Plan {
         };
         let a = anywhere.len();
         let tn = b + a;
-        let n = 2 + tn * k + usize::from(wrong);
+        let extra = usize::from(wrong) + usize::from(turned);
+        let n = 2 + tn * k + extra;
         let (mut poses, mut targets) = (Vec::with_capacity(b * n), Vec::with_capacity(b * n));
-        let mut valid = Vec::with_capacity(b * (tn + usize::from(wrong)));
+        let mut valid = Vec::with_capacity(b * (tn + extra));
         for (i, e) in batch.iter().enumerate() {
             let psi = e.heading as f32;
             let at = |o: [f64; 2]| c.pose.encode(psi, o[0] as f32, o[1] as f32);
@@ -261,6 +286,11 @@ impl Plan {
             if wrong {
                 poses.push(at(wrong_offset(e.positive_offset, rng)));
             }
+            if turned {
+                let psi = wrong_heading(e.heading, rng) as f32;
+                let [x, y] = e.positive_offset;
+                poses.push(c.pose.encode(psi, x as f32, y as f32));
+            }
             let tile_negatives = [2 * b + i]
                 .into_iter()
                 .chain((0..b).filter(|&j| j != i))
@@ -270,7 +300,8 @@ impl Plan {
                 [i, b + i]
                     .into_iter()
                     .chain(tile_negatives)
-                    .chain(wrong.then_some(i)),
+                    .chain(wrong.then_some(i))
+                    .chain(turned.then_some(i)),
             );
             valid.push(1.0f32); // the hard negative never contains the pose
             valid.extend(
@@ -287,12 +318,16 @@ impl Plan {
             if wrong {
                 valid.push(1.0);
             }
+            if turned {
+                valid.push(1.0);
+            }
         }
         Self {
             n,
             k,
             tn,
             wrong,
+            turned,
             poses,
             targets,
             valid,
@@ -324,8 +359,9 @@ impl Plan {
             .reshape([b, tn, k])
             .max_dim(2)
             .reshape([b, tn]);
-        if self.wrong {
-            neg = Tensor::cat(vec![neg, s.clone().narrow(1, 2 + tn * k, 1)], 1);
+        let extra = usize::from(self.wrong) + usize::from(self.turned);
+        if extra > 0 {
+            neg = Tensor::cat(vec![neg, s.clone().narrow(1, 2 + tn * k, extra)], 1);
         }
         let m = neg.dims()[1];
         BatchScores {

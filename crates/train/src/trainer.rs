@@ -45,6 +45,9 @@ pub struct TrainConfig {
     /// Add each positive tile at a wrong in-tile offset as a negative
     /// (pose-aware models; see `step::Negatives::wrong_offset`).
     pub wrong_offset_negatives: bool,
+    /// Add each positive tile at a wrong heading as a negative (models with
+    /// a heading input; see `step::Negatives::wrong_heading`).
+    pub wrong_heading_negatives: bool,
     /// Score each negative tile at the best of a 3 × 3 grid of offsets
     /// (pose-aware models; see `step::Negatives::best_offset`).
     pub best_offset_negatives: bool,
@@ -178,6 +181,7 @@ impl Default for TrainConfig {
             batch: 16,
             batch_area: 0.0,
             wrong_offset_negatives: false,
+            wrong_heading_negatives: false,
             best_offset_negatives: false,
             semi_positive_triplets: false,
             anywhere_negatives: 0,
@@ -243,6 +247,7 @@ impl TrainConfig {
         Negatives {
             tile_side: matches!(source, ExampleSource::Cities(_)).then_some(self.pairs.tile_side),
             wrong_offset: self.wrong_offset_negatives,
+            wrong_heading: self.wrong_heading_negatives,
             best_offset: self.best_offset_negatives,
         }
     }

@@ -107,6 +107,7 @@ fn a_tile_that_contains_the_pose_is_no_negative() {
         let negatives = Negatives {
             tile_side,
             wrong_offset: false,
+            wrong_heading: false,
             best_offset: false,
         };
         values(scores(&model, &batch, &[], negatives, &mut rng).valid)
@@ -178,8 +179,8 @@ fn neighbourhood_batches_never_make_a_positive_another_examples_negative() {
 }
 
 #[test]
-fn wrong_offset_negatives_only_where_the_pose_has_the_offset() {
-    use rewag_net::PoseEncoding;
+fn wrong_offset_and_heading_negatives_only_where_the_pose_has_that_input() {
+    use rewag_net::PoseEncoding::{self, *};
     let city = city();
     let cfg = small_pairs();
     let mut rng = Pcg64Mcg::seed_from_u64(5);
@@ -189,17 +190,25 @@ fn wrong_offset_negatives_only_where_the_pose_has_the_offset() {
         Enu::new(0.0, 300.0),
     ];
     let batch = examples(&city, &cfg, &poses, &mut rng);
-    let negatives = Negatives {
-        tile_side: Some(cfg.tile_side),
-        wrong_offset: true,
-        best_offset: false,
-    };
-    for (pose, columns) in [
-        (PoseEncoding::Full, 4),
-        (PoseEncoding::CameraFrame, 4),
-        (PoseEncoding::HeadingOnly, 3),
-        (PoseEncoding::None, 3),
-    ] {
+    // (pose input, wrong offset, wrong heading, negative columns): the
+    // hard one and two in-batch, then one per wrong input the pose has.
+    let cases: [(PoseEncoding, bool, bool, usize); 8] = [
+        (Full, true, false, 4),
+        (CameraFrame, true, false, 4),
+        (HeadingOnly, true, false, 3),
+        (None, true, false, 3),
+        (Full, false, true, 4),
+        (Full, true, true, 5),
+        (HeadingOnly, true, true, 4),
+        (None, true, true, 3),
+    ];
+    for (pose, wrong_offset, wrong_heading, columns) in cases {
+        let negatives = Negatives {
+            tile_side: Some(cfg.tile_side),
+            wrong_offset,
+            wrong_heading,
+            best_offset: false,
+        };
         let net = NetConfig {
             pose,
             ..NetConfig::tiny()
@@ -208,16 +217,28 @@ fn wrong_offset_negatives_only_where_the_pose_has_the_offset() {
         let s = scores(&model, &batch, &[], negatives, &mut rng);
         assert_eq!(s.neg.dims(), [3, columns], "{pose:?}");
         assert_eq!(s.valid.dims(), [3, columns], "{pose:?}");
+        // Each example's own tile at a wrong pose is a true negative.
+        let valid = values(s.valid);
+        for col in 3..columns {
+            assert!(valid.iter().skip(col).step_by(columns).all(|v| *v == 1.0));
+        }
     }
 }
 
-/// Mean over examples of (positive − wrong-offset negative) similarity.
-fn offset_margin(model: &Model, batch: &[Example], seed: u64) -> f32 {
-    let negatives = Negatives {
+/// The negatives that add each positive tile at a wrong offset, or at a
+/// wrong heading, and nothing else.
+fn wrong(offset: bool) -> Negatives {
+    Negatives {
         tile_side: Some(60.0),
-        wrong_offset: true,
+        wrong_offset: offset,
+        wrong_heading: !offset,
         best_offset: false,
-    };
+    }
+}
+
+/// Mean over examples of the positive's similarity minus that of the last
+/// negative column (the wrong offset or heading, whichever comes last).
+fn last_margin(model: &Model, batch: &[Example], seed: u64, negatives: Negatives) -> f32 {
     let s = scores(
         model,
         batch,
@@ -275,24 +296,32 @@ const TRIPLET: rewag_train::step::Loss = rewag_train::step::Loss::Triplet {
     semi_positives: false,
 };
 
-#[test]
-fn wrong_offset_negatives_teach_the_offset_input() {
+/// Trained with wrong-offset (or wrong-heading) negatives, a fresh model's
+/// positive pulls ahead of its own tile at offsets (headings) it never
+/// trained on.
+fn teaches(offset: bool) {
+    let what = if offset { "offset" } else { "heading" };
     let batch = four_apart();
     let model = untrained();
-    let before = offset_margin(&model, &batch, 1);
-    let negatives = Negatives {
-        tile_side: Some(60.0),
-        wrong_offset: true,
-        best_offset: false,
-    };
-    let model = fit(model, &batch, TRIPLET, negatives);
-    // Scored at wrong offsets it never trained on (another seed).
-    let after = offset_margin(&model, &batch, 99);
-    eprintln!("positive − wrong-offset similarity: {before:.4} → {after:.4}");
+    let before = last_margin(&model, &batch, 1, wrong(offset));
+    let model = fit(model, &batch, TRIPLET, wrong(offset));
+    // Scored at wrong offsets or headings it never trained on (another seed).
+    let after = last_margin(&model, &batch, 99, wrong(offset));
+    eprintln!("positive − wrong-{what} similarity: {before:.4} → {after:.4}");
     assert!(
         before.abs() < 0.01 && after > 0.05,
-        "positive − wrong-offset similarity: {before:.4} → {after:.4}"
+        "positive − wrong-{what} similarity: {before:.4} → {after:.4}"
     );
+}
+
+#[test]
+fn wrong_offset_negatives_teach_the_offset_input() {
+    teaches(true);
+}
+
+#[test]
+fn wrong_heading_negatives_teach_the_heading_input() {
+    teaches(false);
 }
 
 /// Mean over examples of the semi-positive's similarity minus its best
@@ -367,12 +396,14 @@ fn best_offset_negatives_take_the_best_cell() {
     let taught = Negatives {
         tile_side: Some(60.0),
         wrong_offset: true,
+        wrong_heading: false,
         best_offset: false,
     };
     let model = fit(untrained(), &batch, TRIPLET, taught);
     let negatives = Negatives {
         tile_side: Some(60.0),
         wrong_offset: false,
+        wrong_heading: false,
         best_offset: true,
     };
     let s = scores(
@@ -510,6 +541,7 @@ fn anywhere_tiles_are_negatives_unless_they_contain_the_pose() {
     let negatives = Negatives {
         tile_side: Some(cfg.tile_side),
         wrong_offset: false,
+        wrong_heading: false,
         best_offset: false,
     };
     let s = scores(&model, &batch, &anywhere, negatives, &mut rng);

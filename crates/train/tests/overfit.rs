@@ -59,6 +59,7 @@ fn adam_steps_on_one_batch_lower_both_losses() {
                 Negatives {
                     tile_side: Some(cfg.tile_side),
                     wrong_offset: true,
+                    wrong_heading: false,
                     best_offset: false,
                 },
                 &mut r,

@@ -90,6 +90,7 @@ fn scored(m: &Model, b: &Batch, negatives: Negatives, scoring: Scoring) -> Batch
 const ALL: Negatives = Negatives {
     tile_side: Some(60.0),
     wrong_offset: true,
+    wrong_heading: true,
     best_offset: true,
 };
 
