@@ -61,9 +61,12 @@ pub struct LocalizeArgs {
     queue: crate::stream::Queue,
 }
 
-/// Per-particle headings converge far more often on overlapping tiles
-/// (docs/experiments/no-compass.md): say so when the database has none.
-fn note_plain_grid(config: &LocalizerConfig, db: &Database) {
+/// The database `localize` was given, checked against the model. Per-particle
+/// headings converge far more often on overlapping tiles
+/// (docs/experiments/no-compass.md): say so when it has none.
+fn open_database(path: &Path, model: &Model, config: &LocalizerConfig) -> Result<Database> {
+    let db = Database::open(path)?;
+    db.check_model(model)?;
     let grid = db.grid();
     if config.compass.per_particle() && grid.stride() >= grid.tile_side() {
         eprintln!(
@@ -72,6 +75,7 @@ fn note_plain_grid(config: &LocalizerConfig, db: &Database) {
             grid.tile_side() / 2.0
         );
     }
+    Ok(db)
 }
 
 /// `localize --stream`: the model, database and prior as for a batch run,
@@ -79,9 +83,7 @@ fn note_plain_grid(config: &LocalizerConfig, db: &Database) {
 fn run_stream(a: LocalizeArgs) -> Result<()> {
     let model = load_model(&a.model)?;
     let config = a.filter.config_for(&model, &a.drive)?;
-    let db = Database::open(&a.db)?;
-    db.check_model(&model)?;
-    note_plain_grid(&config, &db);
+    let db = open_database(&a.db, &model, &config)?;
     let grid = *db.grid();
     let prior = a.prior.initialization(&grid, None)?;
     let mut loc = Localizer::new(&model, &db, &config, prior)?;
@@ -363,9 +365,7 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
     crate::recording::check(a.output.rerun_sink().as_ref())?;
     let model = load_model(&a.model)?;
     let config = a.filter.config_for(&model, &a.drive)?;
-    let db = Database::open(&a.db)?;
-    db.check_model(&model)?;
-    note_plain_grid(&config, &db);
+    let db = open_database(&a.db, &model, &config)?;
     if !db.meta().blank.is_empty() {
         eprintln!(
             "warning: {} of {} tiles of {} have no imagery: a frame tells nothing about a particle there",

@@ -227,13 +227,14 @@ struct Plan {
     k: usize,
     /// Tile-level negatives per example.
     tn: usize,
-    wrong: bool,
-    turned: bool,
+    /// Wrong-pose negatives per example: the positive tile at a wrong
+    /// offset and at a wrong heading, each when asked for and possible.
+    extra: usize,
     /// [B·N] poses and tiles (indices into the layout with semi-positives:
     /// positives 0..B, semi-positives B..2B, hard 2B..3B, anywhere 3B..).
     poses: Vec<[f32; 4]>,
     targets: Vec<usize>,
-    /// [B·M], M = tn (+1 with the wrong offset, +1 with the wrong heading).
+    /// [B·M], M = tn + extra.
     valid: Vec<f32>,
 }
 
@@ -264,7 +265,8 @@ impl Plan {
         let mut valid = Vec::with_capacity(b * (tn + extra));
         for (i, e) in batch.iter().enumerate() {
             let psi = e.heading as f32;
-            let at = |o: [f64; 2]| c.pose.encode(psi, o[0] as f32, o[1] as f32);
+            let at_heading = |psi: f32, o: [f64; 2]| c.pose.encode(psi, o[0] as f32, o[1] as f32);
+            let at = |o: [f64; 2]| at_heading(psi, o);
             poses.push(at(e.positive_offset));
             poses.push(at(e.semi_offset));
             // b + a negatives × k offsets: a random one (k = 1), or one per cell.
@@ -288,8 +290,7 @@ impl Plan {
             }
             if turned {
                 let psi = wrong_heading(e.heading, rng) as f32;
-                let [x, y] = e.positive_offset;
-                poses.push(c.pose.encode(psi, x as f32, y as f32));
+                poses.push(at_heading(psi, e.positive_offset));
             }
             let tile_negatives = [2 * b + i]
                 .into_iter()
@@ -315,19 +316,14 @@ impl Plan {
                     .map(|a| tile_side.is_some_and(|t| centred_contains(a.centre, e, t)))
                     .map(|inside| f32::from(u8::from(!inside))),
             );
-            if wrong {
-                valid.push(1.0);
-            }
-            if turned {
-                valid.push(1.0);
-            }
+            // The positive tile at a wrong pose is always a true negative.
+            valid.extend(std::iter::repeat_n(1.0, extra));
         }
         Self {
             n,
             k,
             tn,
-            wrong,
-            turned,
+            extra,
             poses,
             targets,
             valid,
@@ -359,9 +355,8 @@ impl Plan {
             .reshape([b, tn, k])
             .max_dim(2)
             .reshape([b, tn]);
-        let extra = usize::from(self.wrong) + usize::from(self.turned);
-        if extra > 0 {
-            neg = Tensor::cat(vec![neg, s.clone().narrow(1, 2 + tn * k, extra)], 1);
+        if self.extra > 0 {
+            neg = Tensor::cat(vec![neg, s.clone().narrow(1, 2 + tn * k, self.extra)], 1);
         }
         let m = neg.dims()[1];
         BatchScores {
