@@ -28,6 +28,22 @@ pub trait SatelliteSource {
     fn coverage(&self, _grid: &TileGrid, _tile: TileId) -> Option<f64> {
         None
     }
+    /// The tile once per heading of `ups` (radians clockwise from north),
+    /// each turned so that its heading faces the top: for models with
+    /// heading bins (`NetConfig::heading_bins`). A source that cannot
+    /// turn its imagery says so.
+    fn turned_tiles(
+        &mut self,
+        _grid: &TileGrid,
+        _tile: TileId,
+        _px: u32,
+        _ups: &[f64],
+    ) -> Result<Vec<RgbImage>, DataError> {
+        Err(DataError::file(
+            Path::new(&self.describe()),
+            "this imagery cannot be turned for a model with heading bins; use a GeoTIFF, XYZ tiles or a north-up model".to_string(),
+        ))
+    }
 }
 
 /// How much of a grid a source covers, tile by tile.
@@ -103,6 +119,41 @@ pub fn render(
         }
     }
     Ok(img)
+}
+
+/// [`render`] for each heading of `ups`: the tile turned so that the
+/// heading faces its top, each pixel sampled where it falls on the ground.
+pub fn render_turned(
+    grid: &TileGrid,
+    tile: TileId,
+    px: u32,
+    ups: &[f64],
+    mut sample: impl FnMut(LatLon) -> Result<Option<[u8; 3]>, DataError>,
+) -> Result<Vec<RgbImage>, DataError> {
+    let c = grid.centre(tile);
+    let mpp = grid.tile_side() / f64::from(px);
+    let half = f64::from(px) / 2.0;
+    let f = grid.frame();
+    ups.iter()
+        .map(|&up| {
+            let (s, co) = up.sin_cos();
+            let mut img = RgbImage::new(px, px);
+            for r in 0..px {
+                for col in 0..px {
+                    // Right (cos θ, −sin θ), up (sin θ, cos θ) in (east, north).
+                    let (xr, yr) = (
+                        (f64::from(col) + 0.5 - half) * mpp,
+                        (half - f64::from(r) - 0.5) * mpp,
+                    );
+                    let p = Enu::new(c.x + xr * co + yr * s, c.y - xr * s + yr * co);
+                    if let Some(rgb) = sample(f.to_latlon(p))? {
+                        img.put_pixel(col, r, image::Rgb(rgb));
+                    }
+                }
+            }
+            Ok(img)
+        })
+        .collect()
 }
 
 fn load_png(path: &Path) -> Result<RgbImage, DataError> {
@@ -282,13 +333,27 @@ impl SatelliteSource for XyzTiles {
     }
 
     fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError> {
-        let zoom = self.zoom;
-        render(grid, tile, px, |p| {
-            let w = to_world_pixel(p, zoom)
-                .map_err(|g| DataError::file(Path::new("xyz"), g.to_string()))?;
-            // Bilinear across tile borders, pixel centres at +0.5.
-            bilinear_with(w.x - 0.5, w.y - 0.5, |x, y| self.world_pixel(x, y)).map(Some)
-        })
+        render(grid, tile, px, |p| self.sample(p))
+    }
+
+    fn turned_tiles(
+        &mut self,
+        grid: &TileGrid,
+        tile: TileId,
+        px: u32,
+        ups: &[f64],
+    ) -> Result<Vec<RgbImage>, DataError> {
+        render_turned(grid, tile, px, ups, |p| self.sample(p))
+    }
+}
+
+impl XyzTiles {
+    /// The imagery at a point: bilinear across tile borders, pixel centres
+    /// at +0.5.
+    fn sample(&mut self, p: LatLon) -> Result<Option<[u8; 3]>, DataError> {
+        let w = to_world_pixel(p, self.zoom)
+            .map_err(|g| DataError::file(Path::new("xyz"), g.to_string()))?;
+        bilinear_with(w.x - 0.5, w.y - 0.5, |x, y| self.world_pixel(x, y)).map(Some)
     }
 }
 
@@ -309,11 +374,17 @@ impl SatelliteSource for GeoTiffSource {
     }
 
     fn tile(&mut self, grid: &TileGrid, tile: TileId, px: u32) -> Result<RgbImage, DataError> {
-        let t = &self.tiff;
-        render(grid, tile, px, |p| {
-            let (col, row) = self.pixel(p);
-            Ok(self.inside(col, row).then(|| t.sample(col, row)))
-        })
+        render(grid, tile, px, |p| Ok(self.sample(p)))
+    }
+
+    fn turned_tiles(
+        &mut self,
+        grid: &TileGrid,
+        tile: TileId,
+        px: u32,
+        ups: &[f64],
+    ) -> Result<Vec<RgbImage>, DataError> {
+        render_turned(grid, tile, px, ups, |p| Ok(self.sample(p)))
     }
 
     fn coverage(&self, grid: &TileGrid, tile: TileId) -> Option<f64> {
@@ -329,6 +400,12 @@ impl GeoTiffSource {
     fn pixel(&self, p: LatLon) -> (f64, f64) {
         let (x, y) = self.tiff.crs.forward(p);
         self.tiff.pixel_of(x, y)
+    }
+
+    /// The raster at a point; None outside it.
+    fn sample(&self, p: LatLon) -> Option<[u8; 3]> {
+        let (col, row) = self.pixel(p);
+        self.inside(col, row).then(|| self.tiff.sample(col, row))
     }
 
     fn inside(&self, col: f64, row: f64) -> bool {
@@ -359,5 +436,18 @@ impl SatelliteSource for CitySource<'_> {
         Ok(self
             .city
             .tile(grid, tile, px, rewag_world::Condition::Sunny))
+    }
+
+    fn turned_tiles(
+        &mut self,
+        grid: &TileGrid,
+        tile: TileId,
+        px: u32,
+        ups: &[f64],
+    ) -> Result<Vec<RgbImage>, DataError> {
+        let (centre, side) = (grid.centre(tile), grid.tile_side());
+        Ok(self
+            .city
+            .squares_turned(centre, side, px, ups, rewag_world::Condition::Sunny))
     }
 }

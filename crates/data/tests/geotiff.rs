@@ -153,3 +153,51 @@ fn coverage_counts_the_tiles_inside_the_raster() {
     );
     assert_eq!((far.full, far.partial, far.none), (0, 0, 25), "{far:?}");
 }
+
+/// Turned tiles of a real raster: turn 0 is the north-up tile, a quarter
+/// turn its pixels rotated (east at the top), as the synthetic city's.
+#[test]
+fn turned_tiles_of_a_geotiff_are_its_tile_turned() {
+    use rewag_data::sources::{GeoTiffSource, SatelliteSource};
+    use rewag_geo::{Enu, LocalFrame, SearchArea, TileGrid};
+    let tiff = GeoTiff::open(&shared("cogeo.tif")).unwrap();
+    let ((x0, y0), (x1, y1)) = tiff.corners();
+    let centre = tiff.crs.inverse((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let mut source = GeoTiffSource { tiff };
+    let frame = LocalFrame::new(centre);
+    let area = SearchArea::in_frame(frame, Enu::new(-90.0, -90.0), 180.0, 180.0).unwrap();
+    let grid = TileGrid::new(area, 60.0).unwrap();
+    let tile = grid.tile(4).unwrap();
+    let plain = source.tile(&grid, tile, 32).unwrap();
+    let quarter = std::f64::consts::FRAC_PI_2;
+    let turns = source
+        .turned_tiles(&grid, tile, 32, &[0.0, quarter])
+        .unwrap();
+    let close = |a: &image::Rgb<u8>, b: &image::Rgb<u8>| {
+        a.0.iter().zip(b.0).all(|(x, y)| x.abs_diff(y) <= 2)
+    };
+    // The plain tile samples a bilinear quad between its corners, the
+    // turned one each pixel's own point: equal to rounding.
+    let agree = |img: &image::RgbImage, map: &dyn Fn(u32, u32) -> (u32, u32)| {
+        let mut n = 0;
+        for r in 0..32 {
+            for c in 0..32 {
+                let (pc, pr) = map(c, r);
+                n += usize::from(close(img.get_pixel(c, r), plain.get_pixel(pc, pr)));
+            }
+        }
+        n
+    };
+    assert!(
+        agree(&turns[0], &|c, r| (c, r)) > 1000,
+        "turn 0 is the tile"
+    );
+    assert!(
+        agree(&turns[1], &|c, r| (31 - r, c)) > 1000,
+        "east faces up"
+    );
+    assert!(
+        agree(&turns[1], &|c, r| (c, r)) < 900,
+        "a quarter turn changed it"
+    );
+}

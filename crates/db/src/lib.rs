@@ -107,6 +107,27 @@ pub struct DbMeta {
     /// tile has imagery (files of fully covered areas are unchanged).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub blank: Vec<u32>,
+    /// Descriptors per tile: the model's heading bins (each tile turned so
+    /// that one of them faces up, `NetConfig::heading_bins`), 1 for a
+    /// north-up model (left out of the file then, so its bytes are as
+    /// before). Row `tile · turns + bin`.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub turns: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
+}
+
+impl DbMeta {
+    /// Descriptor rows: tiles × turns.
+    pub fn rows(&self) -> usize {
+        self.grid.len() * self.turns
+    }
 }
 
 /// The share of a tile below which it counts as having no imagery.
@@ -165,7 +186,10 @@ impl Database {
         let t = header
             .get(DESCRIPTORS)
             .ok_or_else(|| bad(format!("no `{DESCRIPTORS}` tensor")))?;
-        let want_shape = serde_json::json!([meta.grid.len(), meta.dim]);
+        if meta.turns == 0 || meta.turns > 360 {
+            return Err(bad(format!("{} turns per tile: 1 to 360", meta.turns)));
+        }
+        let want_shape = serde_json::json!([meta.rows(), meta.dim]);
         if t.get("dtype") != Some(&serde_json::json!("F32")) || t.get("shape") != Some(&want_shape)
         {
             return Err(bad(format!(
@@ -178,7 +202,7 @@ impl Database {
             .and_then(|o| Some((o.first()?.as_u64()?, o.get(1)?.as_u64()?)))
             .ok_or_else(|| bad("`data_offsets` missing".into()))?;
         let start = 8 + n + offsets.0 as usize;
-        let len = 4 * meta.grid.len() * meta.dim;
+        let len = 4 * meta.rows() * meta.dim;
         if offsets.1 - offsets.0 != len as u64 || start + len > map.len() {
             return Err(bad(format!(
                 "descriptor data ({} bytes at {start}) do not fit the file ({} bytes)",
@@ -229,9 +253,9 @@ impl Database {
         self.len() == 0
     }
 
-    /// All descriptors, row-major [tiles × D].
+    /// All descriptors, row-major [tiles × turns × D].
     pub fn descriptors(&self) -> &[f32] {
-        let bytes = &self.map[self.start..self.start + 4 * self.len() * self.meta.dim];
+        let bytes = &self.map[self.start..self.start + 4 * self.meta.rows() * self.meta.dim];
         // SAFETY: f32 has no invalid bit patterns; `open` checked the
         // range. `align_to` hands back only the aligned middle.
         let (pre, floats, post) = unsafe { bytes.align_to::<f32>() };
@@ -239,10 +263,16 @@ impl Database {
         floats
     }
 
-    /// The descriptor of tile `index` (grid index order).
+    /// The descriptor of tile `index` (grid index order), north-up or in
+    /// its first turn.
     pub fn descriptor(&self, index: usize) -> Option<&[f32]> {
+        self.row(index * self.meta.turns)
+    }
+
+    /// Descriptor row `row`: tile `row / turns` in turn `row % turns`.
+    pub fn row(&self, row: usize) -> Option<&[f32]> {
         let d = self.meta.dim;
-        self.descriptors().get(index * d..(index + 1) * d)
+        self.descriptors().get(row * d..(row + 1) * d)
     }
 
     /// Whether tile `index` had imagery when the database was built (see
@@ -331,6 +361,7 @@ pub fn build(
         dim: c.descriptor_dim(),
         model_hash: model.hash(),
         source: source.describe(),
+        turns: c.turns(),
         blank: grid
             .tiles()
             .enumerate()
@@ -383,6 +414,9 @@ pub fn build(
         }
         Err(std::fs::TryLockError::Error(e)) => return Err(io(&lock_path)(e)),
     }
+    let ups: Vec<f64> = (0..c.heading_bins)
+        .map(|k| rewag_net::config::bin_up(k, c.heading_bins))
+        .collect();
     let total = grid.len();
     let chunks = total.div_ceil(batch);
     let chunk_path = |k: usize| partial.join(format!("batch-{k:07}.f32"));
@@ -397,7 +431,7 @@ pub fn build(
             return Ok(false);
         }
         let bytes = std::fs::read(&file).map_err(io(&file))?;
-        if bytes.len() != 4 * rows_of(k) * meta.dim {
+        if bytes.len() != 4 * rows_of(k) * meta.turns * meta.dim {
             return Ok(false);
         }
         let recorded = std::fs::read_to_string(&sum).map_err(io(&sum))?;
@@ -408,7 +442,7 @@ pub fn build(
             .chunks_exact(4)
             .map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes")))
             .collect();
-        Ok(unsound_descriptor(&values, meta.dim, k * batch).is_none())
+        Ok(unsound_descriptor(&values, meta.dim, k * batch * meta.turns).is_none())
     };
     let mut finished = vec![false; chunks];
     for (k, f) in finished.iter_mut().enumerate() {
@@ -427,23 +461,24 @@ pub fn build(
     for k in (0..chunks).filter(|&k| !finished[k]) {
         let file = chunk_path(k);
         let range = k * batch..((k + 1) * batch).min(total);
-        let images: Vec<RgbImage> = range
-            .clone()
-            .map(|i| {
-                let tile = grid.tile(i).expect("index inside the grid");
-                source
-                    .tile(&grid, tile, options.tile_px)
-                    .map_err(|e| DbError::Source {
-                        index: i,
-                        col: tile.col,
-                        row: tile.row,
-                        source: e,
-                    })
-            })
-            .collect::<Result<_, _>>()?;
+        let mut images: Vec<RgbImage> = Vec::with_capacity(range.len() * meta.turns);
+        for i in range.clone() {
+            let tile = grid.tile(i).expect("index inside the grid");
+            let turned = if c.heading_bins == 0 {
+                source.tile(&grid, tile, options.tile_px).map(|t| vec![t])
+            } else {
+                source.turned_tiles(&grid, tile, options.tile_px, &ups)
+            };
+            images.extend(turned.map_err(|e| DbError::Source {
+                index: i,
+                col: tile.col,
+                row: tile.row,
+                source: e,
+            })?);
+        }
         let refs: Vec<&RgbImage> = images.iter().collect();
         let values = model.tile_descriptors(&refs);
-        if let Some(why) = unsound_descriptor(&values, meta.dim, range.start) {
+        if let Some(why) = unsound_descriptor(&values, meta.dim, range.start * meta.turns) {
             return Err(DbError::Format {
                 path: path.display().to_string(),
                 why: format!("the model gave an unusable descriptor, not written: {why}"),
@@ -489,7 +524,7 @@ fn assemble(
         META_KEY.to_string(),
         serde_json::to_string(meta).expect("meta serializes"),
     );
-    let shape = [meta.grid.len(), meta.dim];
+    let shape = [meta.rows(), meta.dim];
     let header = rewag_net::weights::safetensors_header(&[(DESCRIPTORS, &shape)], &metadata);
     let tmp = partial.join("assembled.safetensors");
     let mut out = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(io(&tmp))?);

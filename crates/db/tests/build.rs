@@ -348,3 +348,60 @@ fn tiles_without_imagery_are_recorded() {
         "a fully covered database names blank tiles"
     );
 }
+
+/// A model with heading bins: each tile is described once per turn (the
+/// source's turned tiles), a turned build resumes as a plain one does, and
+/// a source that cannot turn its imagery is refused by name.
+#[test]
+fn a_heading_bins_model_stores_each_tile_in_every_turn() {
+    let (city, grid, _) = setup();
+    let model = Model::new(
+        NetConfig {
+            heading_bins: 4,
+            ..NetConfig::tiny()
+        },
+        &Device::flex(),
+        9,
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db.safetensors");
+    let mut source = rewag_data::sources::CitySource { city: &city };
+    let db = build(&path, &model, &mut source, grid, OPTIONS, |_| {}).unwrap();
+    assert_eq!(db.meta().turns, 4);
+    assert_eq!(db.meta().rows(), 280);
+    let db = Database::open(&path).unwrap();
+    let ups = [0.0, 1.0, 2.0, 3.0].map(|k| k * std::f64::consts::FRAC_PI_2);
+    for index in [0usize, 33, 69] {
+        let centre = grid.centre(grid.tile(index).unwrap());
+        let turns = city.squares_turned(centre, 60.0, 32, &ups, Condition::Sunny);
+        for (k, img) in turns.iter().enumerate() {
+            let want = model.tile_descriptors(&[img]);
+            let got = db.row(index * 4 + k).unwrap();
+            let worst = want
+                .iter()
+                .zip(got)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert!(worst < 1e-5, "tile {index} turn {k}: differs by {worst}");
+        }
+        assert_eq!(db.descriptor(index), db.row(index * 4), "turn 0 first");
+        // A quarter turn is another image, so another descriptor.
+        assert_ne!(db.row(index * 4), db.row(index * 4 + 1));
+    }
+    assert!(db.row(280).is_none());
+
+    // The test source has no turned imagery: refused, naming why.
+    let other = dir.path().join("other.safetensors");
+    let err = build(
+        &other,
+        &model,
+        &mut CityTiles::whole(&city),
+        grid,
+        OPTIONS,
+        |_| {},
+    )
+    .err()
+    .expect("a source that cannot turn is refused");
+    assert!(err.to_string().contains("cannot be turned"), "{err}");
+}

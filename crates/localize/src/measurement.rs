@@ -4,6 +4,7 @@
 use rayon::prelude::*;
 use rewag_db::Database;
 use rewag_filter::{MeasurementModel, Particles, SimilarityLikelihood, SimilarityModel};
+use rewag_net::config::{bin_up, heading_bin, in_turn};
 use rewag_net::shortcut::{similarities, FrameScorer, Headings, ParticlePoses, TileCache};
 use std::time::{Duration, Instant};
 
@@ -65,27 +66,51 @@ impl MeasurementModel for TileMeasurement<'_> {
         b.offsets.resize(n, [0.0; 2]);
         b.similarities.resize(n, 0.0);
         let grid = self.db.grid();
+        // With heading bins each tile has one descriptor per turn: a
+        // particle is scored against the turn nearest its heading, told the
+        // rest of its heading and its offset in that turn's axes.
+        let turns = self.db.meta().turns;
+        let bins = if turns > 1 { turns } else { 0 };
+        let shared = self.heading;
+        let own = particles.heading.as_deref();
+        if shared.is_none() && own.is_none() {
+            panic!("no shared heading and no particle headings");
+        }
+        b.headings.resize(n, 0.0);
         b.tiles
             .par_iter_mut()
             .zip(b.offsets.par_iter_mut())
+            .zip(b.headings.par_iter_mut())
             .enumerate()
-            .for_each(|(i, (t, o))| match grid.locate(particles.position(i)) {
-                Some(loc) => {
-                    *t = grid.index(loc.tile).map(|k| k as u32);
-                    *o = [loc.offset.dx as f32, loc.offset.dy as f32];
-                }
-                None => *t = None,
-            });
+            .for_each(
+                |(i, ((t, o), h))| match grid.locate(particles.position(i)) {
+                    Some(loc) => {
+                        let psi = shared.unwrap_or_else(|| own.expect("checked")[i]);
+                        let (dx, dy) = (loc.offset.dx, loc.offset.dy);
+                        let (bin, [rest, dx, dy]) = if bins == 0 {
+                            (0, [psi as f32, dx as f32, dy as f32])
+                        } else {
+                            let bin = heading_bin(psi, bins);
+                            let (rest, dx, dy) = in_turn(bin_up(bin, bins), psi, dx, dy);
+                            (bin, [rest, dx, dy])
+                        };
+                        *t = grid.index(loc.tile).map(|k| (k * turns + bin) as u32);
+                        *o = [dx, dy];
+                        *h = rest;
+                    }
+                    None => *t = None,
+                },
+            );
         let db = self.db;
-        let tiles = move |t: u32| db.descriptor(t as usize);
-        let headings = match (self.heading, &particles.heading) {
-            (Some(h), _) => Headings::Shared(h as f32),
-            (None, Some(own)) => {
-                b.headings.clear();
-                b.headings.extend(own.iter().map(|&h| h as f32));
-                Headings::PerParticle(&b.headings)
+        let tiles = move |r: u32| db.row(r as usize);
+        let headings = match shared {
+            // One heading, one turn and one leftover for every particle.
+            Some(psi) if bins == 0 => Headings::Shared(psi as f32),
+            Some(psi) => {
+                let up = bin_up(heading_bin(psi, bins), bins);
+                Headings::Shared(in_turn(up, psi, 0.0, 0.0).0)
             }
-            (None, None) => panic!("no shared heading and no particle headings"),
+            None => Headings::PerParticle(&b.headings),
         };
         similarities(
             self.scorer,
@@ -102,7 +127,7 @@ impl MeasurementModel for TileMeasurement<'_> {
         // pixels) means nothing, so it takes no part in the frame's best
         // score and gets the likelihood of no information (below).
         let blank = !db.meta().blank.is_empty();
-        let no_imagery = |t: &Option<u32>| t.is_some_and(|k| !db.has_imagery(k as usize));
+        let no_imagery = |t: &Option<u32>| t.is_some_and(|k| !db.has_imagery(k as usize / turns));
         if blank {
             for (s, t) in b.similarities.iter_mut().zip(&b.tiles) {
                 if no_imagery(t) {

@@ -16,8 +16,13 @@ fn setup(dir: &std::path::Path) -> (City, Model, Database) {
     setup_with_stride(dir, 60.0)
 }
 
-/// A 480 m × 360 m database of 60 m tiles centred every `stride` metres.
 fn setup_with_stride(dir: &std::path::Path, stride: f64) -> (City, Model, Database) {
+    setup_with(dir, stride, 0)
+}
+
+/// A 480 m × 360 m database of 60 m tiles centred every `stride` metres,
+/// of a model with `heading_bins`.
+fn setup_with(dir: &std::path::Path, stride: f64, heading_bins: usize) -> (City, Model, Database) {
     let city = City::new(CityConfig {
         seed: 8,
         style: Style::Organic,
@@ -25,7 +30,10 @@ fn setup_with_stride(dir: &std::path::Path, stride: f64) -> (City, Model, Databa
         origin: None,
     })
     .unwrap();
-    let config = NetConfig::tiny();
+    let config = NetConfig {
+        heading_bins,
+        ..NetConfig::tiny()
+    };
     let model = Model::new(config, &Device::flex(), 3).unwrap();
     let area = SearchArea::in_frame(*city.frame(), Enu::new(-240.0, -180.0), 480.0, 360.0).unwrap();
     let grid = TileGrid::with_stride(area, 60.0, stride).unwrap();
@@ -48,7 +56,19 @@ fn setup_with_stride(dir: &std::path::Path, stride: f64) -> (City, Model, Databa
 fn particles_are_scored_at_their_tile_and_offset() {
     let dir = tempfile::tempdir().unwrap();
     let (city, model, db) = setup(dir.path());
-    scored_at_tile_and_offset(&city, &model, &db, 0.5);
+    scored_at_tile_and_offset(&city, &model, &db, 0.5, false);
+    scored_at_tile_and_offset(&city, &model, &db, 0.5, true);
+}
+
+/// With heading bins each particle is scored against the turn of its tile
+/// nearest its heading, in that turn's axes, shared heading or its own.
+#[test]
+fn with_heading_bins_particles_are_scored_in_the_nearest_turn() {
+    let dir = tempfile::tempdir().unwrap();
+    let (city, model, db) = setup_with(dir.path(), 60.0, 8);
+    assert_eq!(db.meta().turns, 8);
+    scored_at_tile_and_offset(&city, &model, &db, 0.5, false);
+    scored_at_tile_and_offset(&city, &model, &db, 0.5, true);
 }
 
 #[test]
@@ -71,7 +91,7 @@ fn with_overlapping_tiles_particles_are_scored_at_the_nearest_centre() {
             .fold(0.0, f32::max);
         assert!(diff < 1e-5, "tile {index}: descriptors differ by {diff}");
     }
-    scored_at_tile_and_offset(&city, &model, &db, 0.25);
+    scored_at_tile_and_offset(&city, &model, &db, 0.25, false);
 }
 
 /// The ground branch's pass over one street view of `city` (at (10, 5),
@@ -92,8 +112,15 @@ fn one_frame(city: &City, model: &Model) -> rewag_net::GroundFrame {
 
 /// Every particle inside the database is scored, through the shortcut, as
 /// the network scores its pose in its tile, at most `reach` (normalized)
-/// from that tile's centre; particles outside get NaN and the floor.
-fn scored_at_tile_and_offset(city: &City, model: &Model, db: &Database, reach: f64) {
+/// from that tile's centre; particles outside get NaN and the floor. With
+/// `own_headings` each particle has its own heading, else they share one.
+fn scored_at_tile_and_offset(
+    city: &City,
+    model: &Model,
+    db: &Database,
+    reach: f64,
+    own_headings: bool,
+) {
     let c = &model.config;
     let frame = one_frame(city, model);
     let scorer = rewag_net::shortcut::FrameScorer::new(model.pose_basis(&frame));
@@ -106,12 +133,16 @@ fn scored_at_tile_and_offset(city: &City, model: &Model, db: &Database, reach: f
         Enu::new(1000.0, 0.0),
         Enu::new(0.0, -181.0),
     ];
-    let particles = Particles::from_positions(&positions, None);
+    // Own headings all round the compass, crossing bin edges.
+    let headings: Vec<f64> = (0..positions.len())
+        .map(|i| heading + 1.3 * i as f64)
+        .collect();
+    let particles = Particles::from_positions(&positions, own_headings.then(|| headings.clone()));
     let mut buffers = Buffers::default();
     let mut m = TileMeasurement::new(
         db,
         &scorer,
-        Some(heading),
+        (!own_headings).then_some(heading),
         SimilarityModel::Gaussian { sigma: 0.1 },
         &mut buffers,
     );
@@ -130,13 +161,13 @@ fn scored_at_tile_and_offset(city: &City, model: &Model, db: &Database, reach: f
                     loc.offset.dx.abs() <= reach && loc.offset.dy.abs() <= reach,
                     "particle {i}: {loc:?}"
                 );
-                let u = c
-                    .pose
-                    .encode(heading as f32, loc.offset.dx as f32, loc.offset.dy as f32);
+                let psi = if own_headings { headings[i] } else { heading };
+                let (turn, u) = c.encode_pose(psi, loc.offset.dx, loc.offset.dy);
                 let g = model.ground_at_poses(&frame, model.pose_tensor(&[u]));
                 let g = g.into_data();
                 let g = g.as_slice::<f32>().unwrap();
-                let s = db.descriptor(grid.index(loc.tile).unwrap()).unwrap();
+                let index = grid.index(loc.tile).unwrap();
+                let s = db.row(index * db.meta().turns + turn).unwrap();
                 let want: f32 = g.iter().zip(s).map(|(a, b)| a * b).sum();
                 assert!(
                     (got - want).abs() < 1e-4,

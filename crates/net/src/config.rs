@@ -184,6 +184,49 @@ pub enum ConvInit {
     He,
 }
 
+/// Which of `bins` evenly spaced headings (the first north) is nearest
+/// `heading` (radians): 0 when there are none (north-up tiles).
+pub fn heading_bin(heading: f64, bins: usize) -> usize {
+    if bins == 0 {
+        return 0;
+    }
+    let width = std::f64::consts::TAU / bins as f64;
+    ((heading / width).round().rem_euclid(bins as f64) as usize) % bins
+}
+
+/// The heading (radians) of bin `bin` of `bins` (0 when there are none).
+pub fn bin_up(bin: usize, bins: usize) -> f64 {
+    if bins == 0 {
+        0.0
+    } else {
+        bin as f64 * std::f64::consts::TAU / bins as f64
+    }
+}
+
+/// A pose (heading ψ, offset δ east/north) in the axes of a tile turned so
+/// that `up` faces its top: ψ − up in (−π, π] and δ in (right, up). The
+/// turned tile's right is (cos θ, −sin θ) in (east, north), its up
+/// (sin θ, cos θ).
+pub fn in_turn(up: f64, heading: f64, dx: f64, dy: f64) -> (f32, f32, f32) {
+    let (s, c) = up.sin_cos();
+    (
+        wrap_pi(heading - up) as f32,
+        (dx * c - dy * s) as f32,
+        (dx * s + dy * c) as f32,
+    )
+}
+
+/// An angle (radians) in (−π, π].
+pub fn wrap_pi(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let r = a.rem_euclid(t);
+    if r > std::f64::consts::PI {
+        r - t
+    } else {
+        r
+    }
+}
+
 /// The whole architecture.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -197,9 +240,87 @@ pub struct NetConfig {
     /// Ground input [height, width].
     pub ground_size: [usize; 2],
     pub normalization: Normalization,
+    /// 0: tiles north-up, as the paper's. N > 0: each tile is described
+    /// N times, turned so that one of N evenly spaced headings faces up,
+    /// and a pose is scored against the turn nearest its heading, told
+    /// only the rest of the heading and the offset in the turned tile
+    /// ([`Self::tile_pose`]). (Left out of the serialized config when 0,
+    /// so that models without it keep their hash.)
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub heading_bins: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
+/// A pose as a turned tile sees it ([`NetConfig::tile_pose`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TilePose {
+    /// Which of the tile's turns: 0 when the tiles are north-up.
+    pub bin: usize,
+    /// The heading that faces up in that turn, radians clockwise from north.
+    pub up: f64,
+    /// The heading left over (ψ − up), radians.
+    pub heading: f32,
+    /// The in-tile offset in the turned tile's axes (right, up).
+    pub dx: f32,
+    pub dy: f32,
 }
 
 impl NetConfig {
+    /// How many descriptors each tile has: one per heading bin (one when
+    /// the tiles are north-up).
+    pub fn turns(&self) -> usize {
+        self.heading_bins.max(1)
+    }
+
+    /// The pose (heading ψ radians clockwise from north, normalized in-tile
+    /// offset δ east/north) in the frame of the tile's turn nearest ψ: the
+    /// turn, ψ − its up heading (within half a bin), and δ rotated into the
+    /// turned tile's right and up. North-up tiles: turn 0 and the pose as given.
+    pub fn tile_pose(&self, heading: f64, dx: f64, dy: f64) -> TilePose {
+        let n = self.heading_bins;
+        let k = heading_bin(heading, n);
+        let up = bin_up(k, n);
+        if n == 0 {
+            return TilePose {
+                bin: 0,
+                up,
+                heading: heading as f32,
+                dx: dx as f32,
+                dy: dy as f32,
+            };
+        }
+        let (heading, dx, dy) = in_turn(up, heading, dx, dy);
+        TilePose {
+            bin: k,
+            up,
+            heading,
+            dx,
+            dy,
+        }
+    }
+
+    /// u of a pose scored against a tile turned so that `up` faces its top
+    /// (None: north-up), whether or not `up` is the pose's nearest bin.
+    pub fn encode_in(&self, up: Option<f64>, heading: f64, dx: f64, dy: f64) -> [f32; 4] {
+        match up {
+            None => self.pose.encode(heading as f32, dx as f32, dy as f32),
+            Some(up) => {
+                let (h, x, y) = in_turn(up, heading, dx, dy);
+                self.pose.encode(h, x, y)
+            }
+        }
+    }
+
+    /// u of a pose for the turned tile it is scored against
+    /// ([`Self::tile_pose`]), with the turn.
+    pub fn encode_pose(&self, heading: f64, dx: f64, dy: f64) -> (usize, [f32; 4]) {
+        let t = self.tile_pose(heading, dx, dy);
+        (t.bin, self.pose.encode(t.heading, t.dx, t.dy))
+    }
+
     /// VIGOR's architecture: VGG-16, 8 heads, 320×320 tiles, 90° crops of 320×160.
     pub fn vigor() -> Self {
         Self {
@@ -209,6 +330,7 @@ impl NetConfig {
             sat_size: [320, 320],
             ground_size: [320, 160],
             normalization: Normalization::ImageNet,
+            heading_bins: 0,
         }
     }
 
@@ -221,6 +343,7 @@ impl NetConfig {
             sat_size: [128, 128],
             ground_size: [128, 64],
             normalization: Normalization::ImageNet,
+            heading_bins: 0,
         }
     }
 
@@ -237,6 +360,7 @@ impl NetConfig {
             sat_size: [32, 32],
             ground_size: [16, 32],
             normalization: Normalization::ImageNet,
+            heading_bins: 0,
         }
     }
 
@@ -306,6 +430,12 @@ impl NetConfig {
         }) {
             return Err(format!("a convolution of {c} channels: 1 to 4,096"));
         }
+        if self.heading_bins > 360 {
+            return Err(format!(
+                "{} heading bins: at most 360 (0 for north-up tiles)",
+                self.heading_bins
+            ));
+        }
         if self.heads > 256 {
             return Err(format!("{} heads: at most 256", self.heads));
         }
@@ -374,5 +504,50 @@ mod tests {
             PoseEncoding::Full.encode(FRAC_PI_2, 0.3, 0.1),
             [0.0, 1.0, 0.3, 0.1]
         ));
+    }
+}
+
+#[cfg(test)]
+mod bin_tests {
+    use super::{heading_bin, NetConfig};
+    use std::f64::consts::{FRAC_PI_2, PI, TAU};
+
+    #[test]
+    fn a_pose_is_scored_in_the_nearest_turn_in_its_axes() {
+        let c = NetConfig {
+            heading_bins: 16,
+            ..NetConfig::tiny()
+        };
+        let width = TAU / 16.0;
+        // Nearest bin, either side, wrapping past north.
+        assert_eq!(heading_bin(0.4 * width, 16), 0);
+        assert_eq!(heading_bin(0.6 * width, 16), 1);
+        assert_eq!(heading_bin(TAU - 0.4 * width, 16), 0);
+        assert_eq!(heading_bin(-0.4 * width, 16), 0);
+        assert_eq!(heading_bin(PI, 16), 8);
+        // Facing east (bin 4 faces up): an offset to the east is up in
+        // the turned tile, one to the north is to its left.
+        let t = c.tile_pose(FRAC_PI_2 + 0.1, 0.2, 0.0);
+        assert_eq!(t.bin, 4);
+        assert!((t.up - FRAC_PI_2).abs() < 1e-12);
+        assert!((f64::from(t.heading) - 0.1).abs() < 1e-6);
+        assert!(t.dx.abs() < 1e-6 && (t.dy - 0.2).abs() < 1e-6, "{t:?}");
+        let t = c.tile_pose(FRAC_PI_2, 0.0, 0.3);
+        assert!((t.dx + 0.3).abs() < 1e-6 && t.dy.abs() < 1e-6, "{t:?}");
+        // The leftover heading stays within half a bin.
+        for k in 0..100 {
+            let psi = k as f64 * 0.0731 * TAU;
+            let t = c.tile_pose(psi, 0.0, 0.0);
+            assert!(
+                f64::from(t.heading).abs() <= width / 2.0 + 1e-6,
+                "{psi}: {t:?}"
+            );
+        }
+        // North-up tiles: the pose as given.
+        let plain = NetConfig::tiny().tile_pose(2.0, 0.1, -0.2);
+        assert_eq!(
+            (plain.bin, plain.heading, plain.dx, plain.dy),
+            (0, 2.0, 0.1, -0.2)
+        );
     }
 }

@@ -59,6 +59,15 @@ impl Model {
         (h, w)
     }
 
+    /// How many turns of each tile the model describes (0: north-up tiles).
+    /// With N > 0 a tile is described turned so that one of N evenly
+    /// spaced headings (the first north) faces up (`City.render_tile`'s
+    /// `up_deg`), and a pose is scored against the turn nearest its heading.
+    #[getter]
+    fn heading_bins(&self) -> usize {
+        self.inner.config.heading_bins
+    }
+
     /// The similarity σ stored in the model file (`rewag calibrate`), if any.
     #[getter]
     fn similarity_sigma(&self) -> Option<f64> {
@@ -121,7 +130,9 @@ impl Model {
     /// fractions of the tile side from its centre, each in -0.5…0.5) with
     /// the camera looking along `heading_deg`, and a tile descriptor (a row
     /// of `tile_descriptors` or `Database.descriptors`) — through the exact
-    /// shortcut the filter scores particles with (`DESIGN.md` §3).
+    /// shortcut the filter scores particles with (`DESIGN.md` §3). For a
+    /// model with heading bins the descriptor is of the tile's turn nearest
+    /// the heading, and the pose is taken in that turn's axes.
     fn similarity(
         &self,
         py: Python<'_>,
@@ -149,9 +160,8 @@ impl Model {
         let m = &self.inner;
         Ok(py.detach(|| {
             let scorer = rewag_net::shortcut::FrameScorer::new(pose_basis(m, &image));
-            let u = scorer
-                .encoding()
-                .encode(heading_deg.to_radians() as f32, dx as f32, dy as f32);
+            // With heading bins: in the axes of the turn nearest the heading.
+            let (_, u) = m.config.encode_pose(heading_deg.to_radians(), dx, dy);
             scorer.similarity(&scorer.tile(&s), u)
         }))
     }
@@ -204,12 +214,19 @@ impl Database {
         self.inner.len()
     }
 
-    /// Every tile's descriptor, float32 (tiles, D), in the grid's order
-    /// (row by row from the north-west); a copy of the mapped file.
+    /// Descriptors per tile: the model's heading bins, 1 for a north-up model.
+    #[getter]
+    fn turns(&self) -> usize {
+        self.inner.meta().turns
+    }
+
+    /// Every tile's descriptor, float32 (tiles × turns, D), in the grid's
+    /// order (row by row from the north-west), each tile's turns together
+    /// (row tile · turns + turn); a copy of the mapped file.
     #[getter]
     fn descriptors<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let d = self.inner.descriptors();
-        let n = self.inner.len();
+        let n = self.inner.meta().rows();
         PyArray1::from_slice(py, d)
             .reshape([n, d.len() / n.max(1)])
             .map_err(|e| PyRuntimeError::new_err(e.to_string()))

@@ -85,8 +85,11 @@ impl City {
 
     /// The overhead (satellite) image of the square of `side_m` metres
     /// centred at (east, north), `px` pixels square: a database tile when
-    /// the centre is a grid tile's.
-    #[pyo3(signature = (east, north, side_m=60.0, px=64, condition="sunny"))]
+    /// the centre is a grid tile's. With `up_deg` the square is turned so
+    /// that that heading faces its top (a turn of a model with heading
+    /// bins: `Model.heading_bins`); north-up without.
+    #[pyo3(signature = (east, north, side_m=60.0, px=64, condition="sunny", up_deg=None))]
+    #[allow(clippy::too_many_arguments)]
     fn render_tile<'py>(
         &self,
         py: Python<'py>,
@@ -95,6 +98,7 @@ impl City {
         side_m: f64,
         px: u32,
         condition: &str,
+        up_deg: Option<f64>,
     ) -> PyResult<Bound<'py, PyArray3<u8>>> {
         if !(side_m.is_finite() && side_m > 0.0)
             || px == 0
@@ -106,7 +110,17 @@ impl City {
         }
         let c = self::condition(condition)?;
         let city = &self.inner;
-        let img = py.detach(|| city.square(Enu::new(east, north), side_m, px, c));
+        if up_deg.is_some_and(|u| !u.is_finite()) {
+            return Err(PyValueError::new_err("up_deg must be finite"));
+        }
+        let centre = Enu::new(east, north);
+        let img = py.detach(|| match up_deg {
+            None => city.square(centre, side_m, px, c),
+            Some(up) => city
+                .squares_turned(centre, side_m, px, &[up.to_radians()], c)
+                .pop()
+                .expect("one turn"),
+        });
         to_numpy(py, img)
     }
 

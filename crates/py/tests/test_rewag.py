@@ -146,18 +146,26 @@ def test_descriptors_and_similarity_agree_with_the_database(model, city, db):
     frame = city.drive(DRIVE_SEED, 1)[0]
     index, offset = database.locate(frame["east"], frame["north"])
     stored = database.descriptors
-    assert stored.shape == (len(database), model.tile_descriptors([city.render_tile(0.0, 0.0)]).shape[1])
+    heading = frame["camera_heading"]
+    # A model with heading bins describes each tile once per bin, turned so
+    # that the bin's heading faces up; a pose is scored in the nearest turn.
+    bins, turns = model.heading_bins, database.turns
+    assert turns == max(bins, 1)
+    turn = round(heading / (360.0 / bins)) % bins if bins else 0
+    up = turn * 360.0 / bins if bins else None
+    width = model.tile_descriptors([city.render_tile(0.0, 0.0)]).shape[1]
+    assert stored.shape == (len(database) * turns, width)
     # The tile's centre, as the database grid places it.
     dx, dy = offset
     cx, cy = frame["east"] - dx * 60.0, frame["north"] - dy * 60.0
-    tile = city.render_tile(cx, cy, 60.0, model.tile_size[1])
+    tile = city.render_tile(cx, cy, 60.0, model.tile_size[1], up_deg=up)
     ours = model.tile_descriptors(np.stack([tile]))[0]
-    assert np.allclose(ours, stored[index], atol=1e-5)
+    assert np.allclose(ours, stored[index * turns + turn], atol=1e-5)
     assert abs(np.linalg.norm(ours) - 1.0) < 1e-4
 
     h, w = model.ground_size
-    view = city.render_view(frame["east"], frame["north"], frame["camera_heading"], 90.0, w, h)
-    sims = np.array([model.similarity(view, stored[i], offset, frame["camera_heading"])
+    view = city.render_view(frame["east"], frame["north"], heading, 90.0, w, h)
+    sims = np.array([model.similarity(view, stored[i * turns + turn], offset, heading)
                      for i in range(len(database))])
     assert np.all(np.abs(sims) <= 1.0 + 1e-5)
     # The shipped model's true tile is far above the median tile.

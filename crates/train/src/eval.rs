@@ -59,7 +59,8 @@ pub struct Recall {
     pub offset_span: f64,
 }
 
-/// Unit descriptors of every tile of `grid`, row-major [tiles × D].
+/// Unit descriptors of every tile of `grid`, row-major [tiles × turns × D]
+/// (one turn per heading bin of the model, one when its tiles are north-up).
 pub fn tile_descriptors(
     model: &Model,
     city: &City,
@@ -69,11 +70,22 @@ pub fn tile_descriptors(
 ) -> Vec<f32> {
     let c = &model.config;
     let tiles: Vec<TileId> = grid.tiles().collect();
-    let mut out = Vec::with_capacity(tiles.len() * c.descriptor_dim());
+    let bins = c.heading_bins;
+    let ups: Vec<f64> = (0..bins)
+        .map(|k| rewag_net::config::bin_up(k, bins))
+        .collect();
+    let mut out = Vec::with_capacity(tiles.len() * c.turns() * c.descriptor_dim());
     for chunk in tiles.chunks(batch.max(1)) {
         let imgs: Vec<RgbImage> = chunk
             .iter()
-            .map(|&t| city.tile(grid, t, px, Condition::Sunny))
+            .flat_map(|&t| {
+                if bins == 0 {
+                    vec![city.tile(grid, t, px, Condition::Sunny)]
+                } else {
+                    let side = grid.tile_side();
+                    city.squares_turned(grid.centre(t), side, px, &ups, Condition::Sunny)
+                }
+            })
             .collect();
         let refs: Vec<&RgbImage> = imgs.iter().collect();
         out.extend(model.tile_descriptors(&refs));
@@ -137,8 +149,9 @@ pub struct QueryScores {
 }
 
 /// Scores the view `img` (taken at `heading` in `truth`) against the unit
-/// descriptors `tiles` [tiles × D] of `grid`, each tile at the best of the
-/// in-tile `offsets` (one axis, as fractions of the tile side).
+/// descriptors `tiles` [tiles × turns × D] of `grid` ([`tile_descriptors`]),
+/// each tile in the turn nearest the heading and at the best of the in-tile
+/// `offsets` (one axis, as fractions of the tile side).
 pub fn score_query(
     model: &Model,
     grid: &TileGrid,
@@ -150,7 +163,14 @@ pub fn score_query(
 ) -> QueryScores {
     let c = &model.config;
     let dim = c.descriptor_dim();
-    let n = tiles.len() / dim.max(1);
+    let turns = c.turns();
+    let n = tiles.len() / (dim * turns).max(1);
+    let turn = c.tile_pose(heading, 0.0, 0.0);
+    let up = (c.heading_bins > 0).then_some(turn.up);
+    let row = |t: usize| {
+        let r = t * turns + turn.bin;
+        &tiles[r * dim..(r + 1) * dim]
+    };
     let frame = model.ground_frame(preprocess::batch(
         &[img],
         c.ground_size,
@@ -161,11 +181,14 @@ pub fn score_query(
     let mut spans = 0.0f64;
     let scores: Vec<f32> = (0..n)
         .map(|t| {
-            let coef = scorer.tile(&tiles[t * dim..(t + 1) * dim]);
+            let coef = scorer.tile(row(t));
             let (worst, best) = offsets
                 .iter()
                 .flat_map(|&dx| offsets.iter().map(move |&dy| (dx, dy)))
-                .map(|(dx, dy)| scorer.similarity(&coef, c.pose.encode(heading as f32, dx, dy)))
+                .map(|(dx, dy)| {
+                    let u = c.encode_in(up, heading, f64::from(dx), f64::from(dy));
+                    scorer.similarity(&coef, u)
+                })
                 .fold((f32::MAX, f32::MIN), |(w, b), s| (w.min(s), b.max(s)));
             spans += f64::from(best - worst);
             best
@@ -175,12 +198,8 @@ pub fn score_query(
         .index(truth.tile)
         .expect("the true tile is in the grid");
     let at_truth = scorer.similarity(
-        &scorer.tile(&tiles[ti * dim..(ti + 1) * dim]),
-        c.pose.encode(
-            heading as f32,
-            truth.offset.dx as f32,
-            truth.offset.dy as f32,
-        ),
+        &scorer.tile(row(ti)),
+        c.encode_in(up, heading, truth.offset.dx, truth.offset.dy),
     );
     QueryScores {
         scores,

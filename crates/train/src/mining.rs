@@ -2,7 +2,7 @@
 //! the start of each epoch, from which each example takes the tile it
 //! scores highest among those that do not contain its pose.
 
-use crate::pairs::{anywhere_tile, road_position, tile, Example};
+use crate::pairs::{anywhere_tile, road_position, tile, tile_up, Example};
 use crate::sampling::seeded;
 use crate::step::view_basis;
 use crate::trainer::TrainConfig;
@@ -62,6 +62,7 @@ impl Pool {
     pub fn mine(
         &self,
         model: &Model,
+        cities: &[City],
         batch: &mut [(usize, Example)],
         cfg: &TrainConfig,
         rng: &mut impl Rng,
@@ -90,8 +91,8 @@ impl Pool {
                 .matmul(self.descriptors.clone().transpose()),
         ); // [B·e, tiles]
         for (i, (city, ex)) in batch.iter_mut().enumerate() {
-            let u = c.pose.encode(
-                ex.heading as f32,
+            let (_, u) = c.encode_pose(
+                ex.heading,
                 rng.random_range(-0.5..0.5),
                 rng.random_range(-0.5..0.5),
             );
@@ -119,7 +120,13 @@ impl Pool {
                 })
                 .max_by(|a, b| a.1.total_cmp(&b.1));
             if let Some((j, _)) = best {
-                ex.hard = Some(self.tiles[j].2.clone());
+                let (pc, centre, image) = &self.tiles[j];
+                // The pool is north-up; a turned example's negative is turned
+                // as its other tiles are.
+                ex.hard = Some(match ex.up {
+                    None => image.clone(),
+                    Some(_) => tile_up(&cities[*pc], &cfg.pairs, *centre, ex.up),
+                });
             }
         }
     }

@@ -150,6 +150,10 @@ pub struct Example {
     pub hard: Option<RgbImage>,
     /// Where the drawn hard negative is centred (the pose, for VIGOR).
     pub hard_centre: Enu,
+    /// The heading (radians) facing up in every tile of this example, for
+    /// a model with heading bins (`NetConfig::heading_bins`): the bin
+    /// nearest the camera's. None: the tiles are north-up.
+    pub up: Option<f64>,
 }
 
 /// Which of an example's tiles besides the positive to render: a recipe
@@ -160,12 +164,16 @@ pub struct Example {
 pub struct ExampleTiles {
     pub semi: bool,
     pub hard: bool,
+    /// The model's heading bins: each tile turned so that the bin nearest
+    /// the camera's heading faces up (0: north-up).
+    pub heading_bins: usize,
 }
 
 impl ExampleTiles {
     pub const ALL: Self = Self {
         semi: true,
         hard: true,
+        heading_bins: 0,
     };
 }
 
@@ -174,7 +182,7 @@ impl Example {
     /// renderer or mining) has put one there yet.
     pub fn ensure_hard(&mut self, city: &City, cfg: &PairConfig) {
         if self.hard.is_none() {
-            self.hard = Some(tile(city, cfg, self.hard_centre));
+            self.hard = Some(tile_up(city, cfg, self.hard_centre, self.up));
         }
     }
 }
@@ -227,6 +235,18 @@ pub fn tile(city: &City, cfg: &PairConfig, centre: Enu) -> RgbImage {
     city.square(centre, cfg.tile_side, cfg.tile_px, Condition::Sunny)
 }
 
+/// The tile centred at `centre`, turned so that the heading `up` (radians)
+/// faces its top, or north-up ([`tile`]) without one.
+pub fn tile_up(city: &City, cfg: &PairConfig, centre: Enu, up: Option<f64>) -> RgbImage {
+    match up {
+        None => tile(city, cfg, centre),
+        Some(up) => city
+            .squares_turned(centre, cfg.tile_side, cfg.tile_px, &[up], Condition::Sunny)
+            .pop()
+            .expect("one turn"),
+    }
+}
+
 /// A tile centred anywhere in a city, road or not: a negative shared by
 /// every example of a batch whose pose it does not contain. The database
 /// holds every tile of the search area, and a model that only ever saw
@@ -274,9 +294,13 @@ pub fn example_at(
         cfg.ground_size[1],
     );
     let ground = cfg.ground_view(city, &cam, condition, rng);
+    let up = (tiles.heading_bins > 0).then(|| {
+        let n = tiles.heading_bins;
+        rewag_net::config::bin_up(rewag_net::config::heading_bin(heading, n), n)
+    });
     let centre =
         |offset: [f64; 2]| Enu::new(position.x - offset[0] * t, position.y - offset[1] * t);
-    let tile_at = |offset: [f64; 2]| tile(city, cfg, centre(offset));
+    let tile_at = |offset: [f64; 2]| tile_up(city, cfg, centre(offset), up);
     let positive_offset = [rng.random_range(-0.25..0.25), rng.random_range(-0.25..0.25)];
     let semi_offset = loop {
         let o: [f64; 2] = [rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)];
@@ -300,6 +324,7 @@ pub fn example_at(
         semi_offset,
         hard: tiles.hard.then(|| tile_at(hard_offset)),
         hard_centre: centre(hard_offset),
+        up,
     }
 }
 
@@ -392,6 +417,7 @@ impl VigorExamples {
             semi: Some(read_rgb(&self.data.satellite_path(&s.city, &semi.tile))?),
             hard: Some(read_rgb(&self.data.satellite_path(&s.city, hard))?),
             hard_centre: Enu::new(0.0, 0.0),
+            up: None,
         })
     }
 }

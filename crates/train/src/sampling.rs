@@ -106,6 +106,7 @@ pub fn batch_at(
     let tiles = ExampleTiles {
         semi: cfg.loss_at(step).uses_semis(),
         hard: cfg.mining_pool == 0,
+        heading_bins: cfg.net.heading_bins,
     };
     (0..cfg.batch)
         .into_par_iter()

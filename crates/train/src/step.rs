@@ -264,8 +264,9 @@ impl Plan {
         let (mut poses, mut targets) = (Vec::with_capacity(b * n), Vec::with_capacity(b * n));
         let mut valid = Vec::with_capacity(b * (tn + extra));
         for (i, e) in batch.iter().enumerate() {
-            let psi = e.heading as f32;
-            let at_heading = |psi: f32, o: [f64; 2]| c.pose.encode(psi, o[0] as f32, o[1] as f32);
+            let psi = e.heading;
+            // Every tile of the example is turned alike (or north-up).
+            let at_heading = |psi: f64, o: [f64; 2]| c.encode_in(e.up, psi, o[0], o[1]);
             let at = |o: [f64; 2]| at_heading(psi, o);
             poses.push(at(e.positive_offset));
             poses.push(at(e.semi_offset));
@@ -274,23 +275,22 @@ impl Plan {
                 let cell = j % k;
                 let (cx, cy) = (cell % OFFSET_CELLS, cell / OFFSET_CELLS);
                 // Uniform in the cell (or, with k = 1, in the whole tile).
-                let at = |cell: usize, r: f64| {
+                let in_cell = |cell: usize, r: f64| {
                     if k == 1 {
                         r - 0.5
                     } else {
                         (cell as f64 + r) / OFFSET_CELLS as f64 - 0.5
                     }
                 };
-                let x = at(cx, rng.random_range(0.0..1.0));
-                let y = at(cy, rng.random_range(0.0..1.0));
-                c.pose.encode(psi, x as f32, y as f32)
+                let x = in_cell(cx, rng.random_range(0.0..1.0));
+                let y = in_cell(cy, rng.random_range(0.0..1.0));
+                at([x, y])
             }));
             if wrong {
                 poses.push(at(wrong_offset(e.positive_offset, rng)));
             }
             if turned {
-                let psi = wrong_heading(e.heading, rng) as f32;
-                poses.push(at_heading(psi, e.positive_offset));
+                poses.push(at_heading(wrong_heading(e.heading, rng), e.positive_offset));
             }
             let tile_negatives = [2 * b + i]
                 .into_iter()

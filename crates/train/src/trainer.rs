@@ -454,6 +454,11 @@ pub fn train(
     if let Some(sun) = &cfg.pairs.sun {
         sun.validate().map_err(TrainError::Config)?;
     }
+    if cfg.net.heading_bins > 0 && cfg.wrong_heading_negatives {
+        return Err(TrainError::Config(
+            "wrong_heading_negatives needs north-up tiles (net.heading_bins = 0): with heading bins a wrong heading is scored against another turn of the tile".into(),
+        ));
+    }
     if cfg.pairs.conditions.is_empty() {
         return Err(TrainError::Config(
             "pairs.conditions is empty: name at least one of sunny, overcast, dusk".into(),
@@ -586,8 +591,13 @@ pub fn train_step(
     if let Some(pool) = pool {
         let clock = std::time::Instant::now();
         let plain = inference_copy(&model);
+        let cities = match source {
+            ExampleSource::Cities(cities) => cities.as_slice(),
+            _ => &[],
+        };
         pool.mine(
             &plain,
+            cities,
             &mut batch,
             cfg,
             &mut seeded(cfg.seed, 3, step as u64),

@@ -573,3 +573,84 @@ fn anywhere_tiles_are_negatives_unless_they_contain_the_pose() {
         }
     }
 }
+
+/// With heading bins every tile of an example is turned so that the bin
+/// nearest its heading faces up, and the batch scores its positive in
+/// that turn's axes, as the localizer will (`NetConfig::encode_pose`).
+#[test]
+fn heading_bins_turn_every_tile_of_an_example() {
+    use rewag_net::preprocess;
+    use rewag_net::shortcut::FrameScorer;
+    let city = city();
+    let cfg = small_pairs();
+    let net = NetConfig {
+        heading_bins: 8,
+        ..NetConfig::tiny()
+    };
+    let mut model = Model::new(net, &Device::flex(), 2).unwrap();
+    // Head weights large enough for the pose to matter (SAFA's
+    // initialization makes the attention nearly constant).
+    let head = &mut model.net.ground_head;
+    head.w1 = burn::module::Param::from_tensor((head.w1.val() * 60.0).detach());
+    head.w2 = burn::module::Param::from_tensor((head.w2.val() * 60.0).detach());
+    let c = &model.config;
+    let tiles = ExampleTiles {
+        heading_bins: 8,
+        ..ExampleTiles::ALL
+    };
+    let mut rng = Pcg64Mcg::seed_from_u64(12);
+    let poses = [Enu::new(-300.0, 0.0), Enu::new(300.0, 0.0)];
+    let poses: Vec<Enu> = poses.iter().map(|&p| road_near(&city, p)).collect();
+    let batch: Vec<Example> = poses
+        .iter()
+        .map(|&p| example_at(&city, &cfg, p, tiles, &mut rng))
+        .collect();
+    for e in &batch {
+        let turn = c.tile_pose(e.heading, 0.0, 0.0);
+        assert_eq!(e.up, Some(turn.up), "the bin nearest the heading");
+        let t = cfg.tile_side;
+        let centre = Enu::new(
+            e.position.x - e.positive_offset[0] * t,
+            e.position.y - e.positive_offset[1] * t,
+        );
+        let want = city.squares_turned(
+            centre,
+            t,
+            cfg.tile_px,
+            &[turn.up],
+            rewag_world::Condition::Sunny,
+        );
+        assert_eq!(e.positive, want[0], "the positive tile is turned");
+        assert_ne!(e.positive, tile(&city, &cfg, centre), "…not north-up");
+    }
+    let s = scores(&model, &batch, &[], Negatives::default(), &mut rng);
+    let pos = values(s.pos);
+    for (i, e) in batch.iter().enumerate() {
+        let image = preprocess::batch(&[&e.ground], c.ground_size, c.normalization, &model.device);
+        let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image)));
+        let (_, u) = c.encode_pose(e.heading, e.positive_offset[0], e.positive_offset[1]);
+        let want = scorer.similarity(&scorer.tile(&model.tile_descriptors(&[&e.positive])), u);
+        assert!(
+            (pos[i] - want).abs() < 1e-4,
+            "example {i}: batch {} vs {want}",
+            pos[i]
+        );
+        // The pose in the north-up axes would score otherwise.
+        let raw = c.pose.encode(
+            e.heading as f32,
+            e.positive_offset[0] as f32,
+            e.positive_offset[1] as f32,
+        );
+        let north = scorer.similarity(&scorer.tile(&model.tile_descriptors(&[&e.positive])), raw);
+        assert!(
+            (north - want).abs() > 1e-3,
+            "example {i}: the turn's axes changed nothing"
+        );
+    }
+}
+
+/// A road position near `p`.
+fn road_near(city: &City, p: Enu) -> Enu {
+    let mut rng = Pcg64Mcg::seed_from_u64(3);
+    rewag_train::pairs::road_position_near(city, p, 100.0, &mut rng)
+}

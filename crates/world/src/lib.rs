@@ -170,6 +170,31 @@ impl City {
         self.overhead(&view, condition)
     }
 
+    /// The square of [`Self::square`] once per heading of `ups` (radians
+    /// clockwise from north), each turned so that its heading faces the top
+    /// (`DESIGN.md` §3, heading bins): one render of a square wide enough
+    /// for every turn's corners, resampled per turn.
+    pub fn squares_turned(
+        &self,
+        centre: Enu,
+        side: f64,
+        px: u32,
+        ups: &[f64],
+        condition: Condition,
+    ) -> Vec<RgbImage> {
+        // Whole pixels of margin keep the grid of turn 0 on the render's.
+        let margin = (f64::from(px) * (std::f64::consts::SQRT_2 - 1.0) / 2.0).ceil() as u32 + 1;
+        let wide = px + 2 * margin;
+        let view = OverheadView {
+            centre,
+            metres_per_pixel: side / f64::from(px),
+            width: wide,
+            height: wide,
+        };
+        let src = self.overhead(&view, condition);
+        ups.iter().map(|&up| raster::turned(&src, px, up)).collect()
+    }
+
     /// A pinhole street view.
     pub fn view(&self, camera: &Camera, condition: Condition) -> RgbImage {
         self.view_lit(camera, &condition.lighting())

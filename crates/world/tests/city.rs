@@ -263,3 +263,36 @@ fn the_sun_moved_relights_the_view_and_in_its_place_changes_nothing() {
         "moving the sun changed the view by only {d:.2} levels"
     );
 }
+
+/// A turned tile is the north-up one turned: turn 0 is the plain render,
+/// a quarter turn its pixels rotated (no resampling at right angles), an
+/// eighth turn neither (the view really turns).
+#[test]
+fn turned_tiles_are_the_north_up_tile_turned() {
+    let c = city(7, Style::Grid);
+    let centre = Enu::new(40.0, -25.0);
+    let plain = c.square(centre, 60.0, 48, Condition::Sunny);
+    let quarter = std::f64::consts::FRAC_PI_2;
+    let turns = c.squares_turned(
+        centre,
+        60.0,
+        48,
+        &[0.0, quarter, quarter / 2.0],
+        Condition::Sunny,
+    );
+    assert_eq!(turns[0], plain, "turn 0 is the north-up tile");
+    // East faces up: the top row of the turned tile is the plain tile's
+    // right column, read from north (its left) to south.
+    let east_up = &turns[1];
+    for r in 0..48 {
+        for col in 0..48 {
+            assert_eq!(
+                east_up.get_pixel(col, r),
+                plain.get_pixel(47 - r, col),
+                "pixel ({col}, {r})"
+            );
+        }
+    }
+    let d = mean_abs_diff(&turns[2], &plain);
+    assert!(d > 5.0, "an eighth turn barely changed the tile ({d:.2})");
+}
