@@ -4,7 +4,7 @@
 use rayon::prelude::*;
 use rewag_db::Database;
 use rewag_filter::{MeasurementModel, Particles, SimilarityLikelihood, SimilarityModel};
-use rewag_net::config::{bin_up, heading_bin, in_turn};
+use rewag_net::config::tile_pose;
 use rewag_net::shortcut::{similarities, FrameScorer, Headings, ParticlePoses, TileCache};
 use std::time::{Duration, Instant};
 
@@ -86,17 +86,10 @@ impl MeasurementModel for TileMeasurement<'_> {
                 |(i, ((t, o), h))| match grid.locate(particles.position(i)) {
                     Some(loc) => {
                         let psi = shared.unwrap_or_else(|| own.expect("checked")[i]);
-                        let (dx, dy) = (loc.offset.dx, loc.offset.dy);
-                        let (bin, [rest, dx, dy]) = if bins == 0 {
-                            (0, [psi as f32, dx as f32, dy as f32])
-                        } else {
-                            let bin = heading_bin(psi, bins);
-                            let (rest, dx, dy) = in_turn(bin_up(bin, bins), psi, dx, dy);
-                            (bin, [rest, dx, dy])
-                        };
-                        *t = grid.index(loc.tile).map(|k| (k * turns + bin) as u32);
-                        *o = [dx, dy];
-                        *h = rest;
+                        let pose = tile_pose(bins, psi, loc.offset.dx, loc.offset.dy);
+                        *t = grid.index(loc.tile).map(|k| (k * turns + pose.bin) as u32);
+                        *o = [pose.dx, pose.dy];
+                        *h = pose.heading;
                     }
                     None => *t = None,
                 },
@@ -105,11 +98,7 @@ impl MeasurementModel for TileMeasurement<'_> {
         let tiles = move |r: u32| db.row(r as usize);
         let headings = match shared {
             // One heading, one turn and one leftover for every particle.
-            Some(psi) if bins == 0 => Headings::Shared(psi as f32),
-            Some(psi) => {
-                let up = bin_up(heading_bin(psi, bins), bins);
-                Headings::Shared(in_turn(up, psi, 0.0, 0.0).0)
-            }
+            Some(psi) => Headings::Shared(tile_pose(bins, psi, 0.0, 0.0).heading),
             None => Headings::PerParticle(&b.headings),
         };
         similarities(

@@ -216,6 +216,25 @@ pub fn in_turn(up: f64, heading: f64, dx: f64, dy: f64) -> (f32, f32, f32) {
     )
 }
 
+/// [`NetConfig::tile_pose`] for `bins` heading bins (0: north-up), for
+/// code that has a database's turns rather than the model's config.
+pub fn tile_pose(bins: usize, heading: f64, dx: f64, dy: f64) -> TilePose {
+    let bin = heading_bin(heading, bins);
+    let up = bin_up(bin, bins);
+    let (heading, dx, dy) = if bins == 0 {
+        (heading as f32, dx as f32, dy as f32)
+    } else {
+        in_turn(up, heading, dx, dy)
+    };
+    TilePose {
+        bin,
+        up,
+        heading,
+        dx,
+        dy,
+    }
+}
+
 /// An angle (radians) in (−π, π].
 pub fn wrap_pi(a: f64) -> f64 {
     let t = std::f64::consts::TAU;
@@ -280,26 +299,7 @@ impl NetConfig {
     /// turn, ψ − its up heading (within half a bin), and δ rotated into the
     /// turned tile's right and up. North-up tiles: turn 0 and the pose as given.
     pub fn tile_pose(&self, heading: f64, dx: f64, dy: f64) -> TilePose {
-        let n = self.heading_bins;
-        let k = heading_bin(heading, n);
-        let up = bin_up(k, n);
-        if n == 0 {
-            return TilePose {
-                bin: 0,
-                up,
-                heading: heading as f32,
-                dx: dx as f32,
-                dy: dy as f32,
-            };
-        }
-        let (heading, dx, dy) = in_turn(up, heading, dx, dy);
-        TilePose {
-            bin: k,
-            up,
-            heading,
-            dx,
-            dy,
-        }
+        tile_pose(self.heading_bins, heading, dx, dy)
     }
 
     /// u of a pose scored against a tile turned so that `up` faces its top
