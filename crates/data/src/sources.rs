@@ -136,16 +136,15 @@ pub fn render_turned(
     let f = grid.frame();
     ups.iter()
         .map(|&up| {
-            let (s, co) = up.sin_cos();
             let mut img = RgbImage::new(px, px);
             for r in 0..px {
                 for col in 0..px {
-                    // Right (cos θ, −sin θ), up (sin θ, cos θ) in (east, north).
-                    let (xr, yr) = (
+                    let (e, n) = rewag_geo::heading::from_turned(
+                        up,
                         (f64::from(col) + 0.5 - half) * mpp,
                         (half - f64::from(r) - 0.5) * mpp,
                     );
-                    let p = Enu::new(c.x + xr * co + yr * s, c.y - xr * s + yr * co);
+                    let p = Enu::new(c.x + e, c.y + n);
                     if let Some(rgb) = sample(f.to_latlon(p))? {
                         img.put_pixel(col, r, image::Rgb(rgb));
                     }

@@ -414,9 +414,7 @@ pub fn build(
         }
         Err(std::fs::TryLockError::Error(e)) => return Err(io(&lock_path)(e)),
     }
-    let ups: Vec<f64> = (0..c.heading_bins)
-        .map(|k| rewag_net::config::bin_up(k, c.heading_bins))
-        .collect();
+    let ups = c.turn_ups();
     let total = grid.len();
     let chunks = total.div_ceil(batch);
     let chunk_path = |k: usize| partial.join(format!("batch-{k:07}.f32"));
@@ -464,7 +462,7 @@ pub fn build(
         let mut images: Vec<RgbImage> = Vec::with_capacity(range.len() * meta.turns);
         for i in range.clone() {
             let tile = grid.tile(i).expect("index inside the grid");
-            let turned = if c.heading_bins == 0 {
+            let turned = if ups.is_empty() {
                 source.tile(&grid, tile, options.tile_px).map(|t| vec![t])
             } else {
                 source.turned_tiles(&grid, tile, options.tile_px, &ups)

@@ -37,6 +37,15 @@ pub fn diff_rad(a: f64, b: f64) -> f64 {
     wrap_rad(a - b + std::f64::consts::PI) - std::f64::consts::PI
 }
 
+/// A displacement given in the axes of an image turned so that the heading
+/// `up` (radians) faces its top — `right` along its rows, `ahead` up its
+/// columns — as (east, north). The turned right is (cos θ, −sin θ) and the
+/// turned up (sin θ, cos θ).
+pub fn from_turned(up: f64, right: f64, ahead: f64) -> (f64, f64) {
+    let (s, c) = up.sin_cos();
+    (right * c + ahead * s, -right * s + ahead * c)
+}
+
 /// Camera heading (degrees) from vehicle heading and mount yaw.
 pub fn camera_heading_deg(vehicle_deg: f64, mount_yaw_deg: f64) -> f64 {
     wrap_deg(vehicle_deg + mount_yaw_deg)

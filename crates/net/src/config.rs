@@ -294,6 +294,13 @@ impl NetConfig {
         self.heading_bins.max(1)
     }
 
+    /// The heading (radians) facing up in each turn of a tile, in row order:
+    /// empty when the tiles are north-up.
+    pub fn turn_ups(&self) -> Vec<f64> {
+        let n = self.heading_bins;
+        (0..n).map(|k| bin_up(k, n)).collect()
+    }
+
     /// The pose (heading ψ radians clockwise from north, normalized in-tile
     /// offset δ east/north) in the frame of the tile's turn nearest ψ: the
     /// turn, ψ − its up heading (within half a bin), and δ rotated into the

@@ -70,16 +70,13 @@ pub fn tile_descriptors(
 ) -> Vec<f32> {
     let c = &model.config;
     let tiles: Vec<TileId> = grid.tiles().collect();
-    let bins = c.heading_bins;
-    let ups: Vec<f64> = (0..bins)
-        .map(|k| rewag_net::config::bin_up(k, bins))
-        .collect();
+    let ups = c.turn_ups();
     let mut out = Vec::with_capacity(tiles.len() * c.turns() * c.descriptor_dim());
     for chunk in tiles.chunks(batch.max(1)) {
         let imgs: Vec<RgbImage> = chunk
             .iter()
             .flat_map(|&t| {
-                if bins == 0 {
+                if ups.is_empty() {
                     vec![city.tile(grid, t, px, Condition::Sunny)]
                 } else {
                     let side = grid.tile_side();

@@ -294,10 +294,8 @@ pub fn example_at(
         cfg.ground_size[1],
     );
     let ground = cfg.ground_view(city, &cam, condition, rng);
-    let up = (tiles.heading_bins > 0).then(|| {
-        let n = tiles.heading_bins;
-        rewag_net::config::bin_up(rewag_net::config::heading_bin(heading, n), n)
-    });
+    let up = (tiles.heading_bins > 0)
+        .then(|| rewag_net::config::tile_pose(tiles.heading_bins, heading, 0.0, 0.0).up);
     let centre =
         |offset: [f64; 2]| Enu::new(position.x - offset[0] * t, position.y - offset[1] * t);
     let tile_at = |offset: [f64; 2]| tile_up(city, cfg, centre(offset), up);

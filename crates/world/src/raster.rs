@@ -99,7 +99,6 @@ pub fn fill_disc(
 /// bilinearly. `src` must cover the turned square: a side of at least
 /// px·√2 (its corners reach that far).
 pub fn turned(src: &image::RgbImage, px: u32, up: f64) -> image::RgbImage {
-    let (s, c) = up.sin_cos();
     let (cw, ch) = (f64::from(src.width()), f64::from(src.height()));
     let half = f64::from(px) / 2.0;
     let at = |x: i64, y: i64| -> [f64; 3] {
@@ -111,12 +110,12 @@ pub fn turned(src: &image::RgbImage, px: u32, up: f64) -> image::RgbImage {
     image::RgbImage::from_fn(px, px, |col, row| {
         // Pixel centre in the turned frame (right, up), then east and north.
         let (xr, yr) = (f64::from(col) + 0.5 - half, half - f64::from(row) - 0.5);
-        let (e, n) = (xr * c + yr * s, -xr * s + yr * c);
+        let (e, n) = rewag_geo::heading::from_turned(up, xr, yr);
         let (sx, sy) = (cw / 2.0 + e - 0.5, ch / 2.0 - n - 0.5);
         let (x0, y0) = (sx.floor(), sy.floor());
         let (fx, fy) = (sx - x0, sy - y0);
         let (x0, y0) = (x0 as i64, y0 as i64);
-        let (a, b, c2, d) = (
+        let (a, b, c, d) = (
             at(x0, y0),
             at(x0 + 1, y0),
             at(x0, y0 + 1),
@@ -125,7 +124,7 @@ pub fn turned(src: &image::RgbImage, px: u32, up: f64) -> image::RgbImage {
         let mut out = [0u8; 3];
         for k in 0..3 {
             let top = a[k] + (b[k] - a[k]) * fx;
-            let bottom = c2[k] + (d[k] - c2[k]) * fx;
+            let bottom = c[k] + (d[k] - c[k]) * fx;
             out[k] = (top + (bottom - top) * fy).round().clamp(0.0, 255.0) as u8;
         }
         image::Rgb(out)
