@@ -205,6 +205,42 @@ fn eval_retrieval_says_which_grid_it_measured_on() {
 }
 
 #[test]
+fn eval_retrieval_takes_its_views_along_drives_when_asked() {
+    let out = tempfile::tempdir().unwrap();
+    let o = rewag(&[
+        "eval",
+        "retrieval",
+        "--retrieval-views",
+        "drives",
+        "--retrieval-style",
+        "grid",
+        "--retrieval-size-km",
+        "0.6",
+        "--queries",
+        "4",
+        "--condition",
+        "sunny",
+        "--out",
+        out.path().to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        text.lines()
+            .next()
+            .unwrap()
+            .contains("4 views along drives"),
+        "{text}"
+    );
+    let rows = text.lines().filter(|l| l.ends_with("% |")).count();
+    assert_eq!(rows, 2, "pose-aware and no pose, sunny: {text}");
+}
+
+#[test]
 fn bad_filter_settings_are_refused_before_any_database_is_built() {
     let out = tempfile::tempdir().unwrap();
     let dir = out.path().to_str().unwrap();

@@ -4,7 +4,7 @@
 
 use anyhow::Result;
 use rand::SeedableRng;
-use rewag_geo::TileGrid;
+use rewag_geo::{Enu, TileGrid};
 use rewag_net::Model;
 use rewag_train::eval::Recall;
 use rewag_world::{City, CityConfig, Condition, Style};
@@ -57,6 +57,53 @@ impl HeldOutCity {
             offsets,
             &mut rand_pcg::Pcg64Mcg::seed_from_u64(seed),
         )
+    }
+
+    /// As [`recall`](Self::recall), of views at the given poses (position,
+    /// camera heading): e.g. [`drive_poses`](Self::drive_poses).
+    pub fn recall_at(
+        &self,
+        model: &Model,
+        tiles: &[f32],
+        poses: &[(Enu, f64)],
+        (fov, condition, offsets): (f64, Condition, usize),
+    ) -> Recall {
+        let [h, w] = model.config.ground_size;
+        rewag_train::eval::recall_at(
+            model,
+            &self.city,
+            &self.grid,
+            tiles,
+            poses.iter().copied(),
+            fov,
+            [w as u32, h as u32],
+            condition,
+            offsets,
+        )
+    }
+
+    /// The first `views` frame poses (position, camera heading) of drives
+    /// through the city as `rewag eval` drives them (200 frames 30 m apart,
+    /// the camera looking ahead; drive seeds 1000, 1001, …): views that
+    /// look along their road, as a localizer's frames do, where
+    /// [`recall`](Self::recall)'s look any way.
+    pub fn drive_poses(&self, views: usize) -> Result<Vec<(Enu, f64)>> {
+        let mut poses = Vec::with_capacity(views);
+        for seed in 1000u64.. {
+            if poses.len() >= views {
+                break;
+            }
+            let spec = crate::DriveSpec::synthetic(seed, 200, 90.0, Condition::Sunny, 0.0);
+            let drive = spec.drive(&self.city)?;
+            poses.extend(
+                drive
+                    .frames
+                    .iter()
+                    .map(|f| (f.truth.position, f.camera_heading))
+                    .take(views - poses.len()),
+            );
+        }
+        Ok(poses)
     }
 }
 

@@ -223,6 +223,35 @@ pub fn recall(
     offsets_per_axis: usize,
     rng: &mut impl Rng,
 ) -> Recall {
+    let poses = (0..queries).filter_map(|_| road_query(city, grid, rng).map(|(p, _, h)| (p, h)));
+    recall_at(
+        model,
+        city,
+        grid,
+        tiles,
+        poses,
+        fov_deg,
+        view,
+        condition,
+        offsets_per_axis,
+    )
+}
+
+/// [`recall`] of views taken at the given poses (position, camera heading)
+/// instead of random ones: e.g. a drive's frames, which look along their
+/// road. Poses outside every tile of `grid` are skipped.
+#[allow(clippy::too_many_arguments)]
+pub fn recall_at(
+    model: &Model,
+    city: &City,
+    grid: &TileGrid,
+    tiles: &[f32],
+    poses: impl IntoIterator<Item = (Enu, f64)>,
+    fov_deg: f64,
+    view: [u32; 2],
+    condition: Condition,
+    offsets_per_axis: usize,
+) -> Recall {
     let n = grid.len();
     let (mut r1, mut r5, mut r1pct, mut hit, mut done) = (0, 0, 0, 0, 0);
     // [road-centred, off-road-centred] × [queries, recalled at 1%].
@@ -232,8 +261,8 @@ pub fn recall(
     let mut span = 0.0f64;
     let top_pct = top_one_percent(n);
     let offsets = tile_offsets(grid, offsets_per_axis);
-    for _ in 0..queries {
-        let Some((p, truth, heading)) = road_query(city, grid, rng) else {
+    for (p, heading) in poses {
+        let Some(truth) = grid.locate(p) else {
             continue;
         };
         let img = city.view(

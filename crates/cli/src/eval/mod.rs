@@ -36,6 +36,15 @@ pub enum Experiment {
     Retrieval,
 }
 
+/// Where `rewag eval retrieval` takes its views.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RetrievalViews {
+    /// Random road poses, random headings.
+    Random,
+    /// The frames of drives, looking along the road.
+    Drives,
+}
+
 #[derive(Args, Debug)]
 pub struct EvalArgs {
     /// Which experiment.
@@ -102,6 +111,12 @@ pub struct EvalArgs {
     /// training views are 90°, its Boston camera 72°).
     #[arg(long, visible_alias = "fov", default_value_t = 90.0, value_parser = crate::args::fov_deg)]
     retrieval_fov: f64,
+    /// Where the `retrieval` views are taken: `random` road poses looking
+    /// any way (the protocol), or the frames of `drives` through
+    /// the city as `rewag eval` drives them, each looking along its road as
+    /// a localizer's camera does.
+    #[arg(long, value_enum, default_value_t = RetrievalViews::Random)]
+    retrieval_views: RetrievalViews,
     /// Lighting of the `retrieval` views, comma-separated: sunny, overcast,
     /// dusk (one table row per model and condition).
     #[arg(

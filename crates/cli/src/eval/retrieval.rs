@@ -2,7 +2,7 @@
 //! held-out city, and the figures a person judges a matcher by (one query
 //! beside its best tiles; its similarity over the city).
 
-use super::{model_or_default, EvalArgs};
+use super::{model_or_default, EvalArgs, RetrievalViews};
 use crate::db::load_model;
 use anyhow::{Context, Result};
 use rewag_eval::HeldOutCity;
@@ -39,8 +39,12 @@ pub(super) fn run(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
         }
     }
     let top = rewag_train::eval::top_one_percent(grid.len());
+    let drive_poses = match a.retrieval_views {
+        RetrievalViews::Random => None,
+        RetrievalViews::Drives => Some(test.drive_poses(a.queries)?),
+    };
     println!(
-        "{} city seed {}, {} km: {} tiles of 60 m{} (1% = {top} tile{}), {} view{} at {}° FOV; pose-aware tiles at the best of {n}×{n} offsets",
+        "{} city seed {}, {} km: {} tiles of 60 m{} (1% = {top} tile{}), {} view{}{} at {}° FOV; pose-aware tiles at the best of {n}×{n} offsets",
         format!("{:?}", a.retrieval_style).to_lowercase(),
         a.retrieval_seed,
         a.retrieval_size_km,
@@ -53,6 +57,11 @@ pub(super) fn run(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
         if top == 1 { "" } else { "s" },
         a.queries,
         if a.queries == 1 { "" } else { "s" },
+        if drive_poses.is_some() {
+            " along drives"
+        } else {
+            ""
+        },
         a.retrieval_fov,
         n = a.retrieval_offsets
     );
@@ -67,13 +76,11 @@ pub(super) fn run(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
             wrote = figures(a, &test, model, &tiles)?;
         }
         for &condition in &a.retrieval_condition {
-            let r = test.recall(
-                model,
-                &tiles,
-                a.queries,
-                (a.retrieval_fov, condition, usize::from(a.retrieval_offsets)),
-                2024,
-            );
+            let setting = (a.retrieval_fov, condition, usize::from(a.retrieval_offsets));
+            let r = match &drive_poses {
+                None => test.recall(model, &tiles, a.queries, setting, 2024),
+                Some(poses) => test.recall_at(model, &tiles, poses, setting),
+            };
             println!(
                 "| {name} | {condition} | {:.1}% | {:.1}% | {:.1}% | {:.1}% | {:.1}% / {:.1}% | {:.1e} | {:.1}% |",
                 100.0 * r.r1,
