@@ -169,13 +169,13 @@ fn eval_retrieval_says_which_grid_it_measured_on() {
         );
         assert!(text.lines().next().unwrap().contains(header), "{text}");
         // The shipped pose-aware and no-pose models, sunny and overcast,
-        // each with seven rates that are percentages and an offset span:
+        // each with eight rates that are percentages and an offset span:
         // none for the model without the offset input.
         let rows: Vec<&str> = text.lines().filter(|l| l.ends_with("% |")).collect();
         assert_eq!(rows.len(), 4, "{text}");
         for row in &rows {
             let cells: Vec<&str> = row.split('|').map(str::trim).collect();
-            let span: f64 = cells[cells.len() - 3].parse().unwrap();
+            let span: f64 = cells[cells.len() - 4].parse().unwrap();
             if cells[1] == "no pose" {
                 assert_eq!(span, 0.0, "{row}");
             } else {
@@ -188,7 +188,7 @@ fn eval_retrieval_says_which_grid_it_measured_on() {
                 .filter_map(|c| c.trim().strip_suffix('%'))
                 .map(|c| c.parse().unwrap())
                 .collect();
-            assert_eq!(rates.len(), 7, "{row}");
+            assert_eq!(rates.len(), 8, "{row}");
             assert!(rates.iter().all(|r| (0.0..=100.0).contains(r)), "{row}");
         }
         // The figures of the first query: the panel (query at 360 × 180

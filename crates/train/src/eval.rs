@@ -57,6 +57,14 @@ pub struct Recall {
     /// ignore its offset input.
     #[serde(default)]
     pub offset_span: f64,
+    /// Fraction of queries whose true tile is outscored by at least half
+    /// of the other tiles: frames that tell a filter the truth is less
+    /// likely than a typical wrong place. A few such frames in a row cut
+    /// the particles at the truth, so this tail, not the mean rank or
+    /// recall, is what a drive that fails to converge shows
+    /// (docs/experiments/heading-bins.md).
+    #[serde(default)]
+    pub bottom_half: f64,
 }
 
 /// Unit descriptors of every tile of `grid`, row-major [tiles × turns × D]
@@ -254,6 +262,7 @@ pub fn recall_at(
 ) -> Recall {
     let n = grid.len();
     let (mut r1, mut r5, mut r1pct, mut hit, mut done) = (0, 0, 0, 0, 0);
+    let mut bottom_half = 0;
     // [road-centred, off-road-centred] × [queries, recalled at 1%].
     let mut by_centre = [[0usize; 2]; 2];
     let mut gap2 = 0.0f64;
@@ -284,7 +293,9 @@ pub fn recall_at(
         r1 += usize::from(rank < 1);
         r5 += usize::from(rank < 5);
         r1pct += usize::from(rank < top_pct);
-        beaten += (n - 1 - rank) as f64 / (n - 1).max(1) as f64;
+        let beats = (n - 1 - rank) as f64 / (n - 1).max(1) as f64;
+        beaten += beats;
+        bottom_half += usize::from(beats < 0.5);
         let kind = usize::from(!on_road(city.plan().surface(grid.centre(truth.tile))));
         by_centre[kind][0] += 1;
         by_centre[kind][1] += usize::from(rank < top_pct);
@@ -310,6 +321,7 @@ pub fn recall_at(
         r1pct_off_road_centred: by_centre[1][1] as f64 / by_centre[1][0].max(1) as f64,
         beaten: beaten / done.max(1) as f64,
         offset_span: span / done.max(1) as f64,
+        bottom_half: f(bottom_half),
     }
 }
 

@@ -103,6 +103,17 @@ fn lift_held_out_recall(first_loss: FirstLoss) {
         100.0 * after.beaten,
         100.0 * before.beaten
     );
+    // A view whose true tile is in the bottom half leaves at least half of
+    // the others unbeaten, so (Markov) that tail is at most twice the mean
+    // share left unbeaten; and it shrinks as the model learns.
+    assert!(
+        after.bottom_half <= 2.0 * (1.0 - after.beaten) + 1e-9
+            && after.bottom_half < before.bottom_half,
+        "true tile in the bottom half on {:.1}% of views ({:.1}% untrained), with {:.1}% beaten",
+        100.0 * after.bottom_half,
+        100.0 * before.bottom_half,
+        100.0 * after.beaten
+    );
     assert!(
         after.r5 >= before.r5 + 0.08,
         "recall@5 rose only from {:.1}% to {:.1}%",

@@ -66,9 +66,9 @@ pub(super) fn run(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
         n = a.retrieval_offsets
     );
     println!(
-        "| model | condition | recall@1 | recall@5 | recall@1% | hit rate | recall@1%, true tile centred on a road / not | offset span | tiles beaten |"
+        "| model | condition | recall@1 | recall@5 | recall@1% | hit rate | recall@1%, true tile centred on a road / not | offset span | tiles beaten | true tile in the bottom half |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     let mut wrote = String::new();
     for (k, (name, model)) in models.iter().enumerate() {
         let tiles = test.tiles(model);
@@ -82,7 +82,7 @@ pub(super) fn run(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
                 Some(poses) => test.recall_at(model, &tiles, poses, setting),
             };
             println!(
-                "| {name} | {condition} | {:.1}% | {:.1}% | {:.1}% | {:.1}% | {:.1}% / {:.1}% | {:.1e} | {:.1}% |",
+                "| {name} | {condition} | {:.1}% | {:.1}% | {:.1}% | {:.1}% | {:.1}% / {:.1}% | {:.1e} | {:.1}% | {:.1}% |",
                 100.0 * r.r1,
                 100.0 * r.r5,
                 100.0 * r.r1pct,
@@ -90,7 +90,8 @@ pub(super) fn run(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
                 100.0 * r.r1pct_road_centred,
                 100.0 * r.r1pct_off_road_centred,
                 r.offset_span,
-                100.0 * r.beaten
+                100.0 * r.beaten,
+                100.0 * r.bottom_half
             );
         }
     }
