@@ -1,5 +1,5 @@
 //! Training examples (`DESIGN.md` §5): a ground view at a pose, its
-//! positive tile (centred within T/4 of the pose) and a semi-positive tile
+//! positive tile (centred within T/4 of the pose, or `positive_reach`) and a semi-positive tile
 //! (containing the pose, off-centre), with the pose relative to each tile;
 //! negatives come from the other examples of a batch, seen at a random
 //! in-tile offset. Drawn from the synthetic city ([`example`]) or from a
@@ -40,6 +40,21 @@ pub struct PairConfig {
     /// when absent.)
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sun: Option<SunRange>,
+    /// How far from the pose the positive tile's centre may be, each axis,
+    /// as a fraction of the tile side: ¼ by default (`DESIGN.md` §5); ½
+    /// puts the pose anywhere in its positive tile, as a database's true
+    /// tile holds it (a 16-bin model trained at ¼ fails on poses near a
+    /// tile's edge: docs/experiments/heading-bins.md). (Left out of the
+    /// serialized config at ¼.)
+    #[serde(skip_serializing_if = "is_quarter")]
+    pub positive_reach: f64,
+}
+
+/// The default positive reach (a quarter tile).
+pub const QUARTER: f64 = 0.25;
+
+fn is_quarter(r: &f64) -> bool {
+    *r == QUARTER
 }
 
 /// Where in the sky a view's sun may be (`PairConfig::sun`).
@@ -99,6 +114,7 @@ impl Default for PairConfig {
             fov_range_deg: None,
             conditions: vec![Condition::Sunny],
             sun: None,
+            positive_reach: QUARTER,
         }
     }
 }
@@ -299,7 +315,8 @@ pub fn example_at(
     let centre =
         |offset: [f64; 2]| Enu::new(position.x - offset[0] * t, position.y - offset[1] * t);
     let tile_at = |offset: [f64; 2]| tile_up(city, cfg, centre(offset), up);
-    let positive_offset = [rng.random_range(-0.25..0.25), rng.random_range(-0.25..0.25)];
+    let r = cfg.positive_reach;
+    let positive_offset = [rng.random_range(-r..r), rng.random_range(-r..r)];
     let semi_offset = loop {
         let o: [f64; 2] = [rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)];
         if o[0].abs().max(o[1].abs()) > 0.25 {
@@ -444,5 +461,39 @@ mod tests {
             .iter()
             .fold((f64::MAX, f64::MIN), |(a, b), &f| (a.min(f), b.max(f)));
         assert!(lo < 72.0 && hi > 88.0, "spread {lo}..{hi}");
+    }
+
+    #[test]
+    fn positive_tiles_are_centred_within_the_reach_of_the_pose() {
+        let city = rewag_world::City::new(rewag_world::CityConfig {
+            seed: 5,
+            style: rewag_world::Style::Grid,
+            size: 600.0,
+            origin: None,
+        })
+        .unwrap();
+        let tiles = super::ExampleTiles {
+            semi: false,
+            hard: false,
+            heading_bins: 0,
+        };
+        let mut rng = Pcg64Mcg::seed_from_u64(9);
+        for (reach, widest_below) in [(super::QUARTER, 0.25), (0.5, 0.5)] {
+            let cfg = PairConfig {
+                tile_px: 8,
+                ground_size: [8, 4],
+                positive_reach: reach,
+                ..PairConfig::default()
+            };
+            let widest = (0..200)
+                .map(|_| super::example(&city, &cfg, tiles, &mut rng).positive_offset)
+                .map(|o| o[0].abs().max(o[1].abs()))
+                .fold(0.0f64, f64::max);
+            // 200 draws per axis reach within 2% of the edge of the range.
+            assert!(
+                widest < widest_below && widest > 0.98 * widest_below,
+                "reach {reach}: widest positive offset {widest}"
+            );
+        }
     }
 }

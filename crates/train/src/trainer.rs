@@ -450,6 +450,13 @@ pub fn train(
             range[0], range[1]
         )));
     }
+    let reach = cfg.pairs.positive_reach;
+    // Written so that NaN is refused too.
+    if !(reach > 0.0 && reach <= 0.5) {
+        return Err(TrainError::Config(format!(
+            "pairs.positive_reach must be in (0, 0.5] (a fraction of the tile side; beyond ½ the tile would not hold the pose), got {reach}"
+        )));
+    }
     cfg.photometric.validate().map_err(TrainError::Config)?;
     if let Some(sun) = &cfg.pairs.sun {
         sun.validate().map_err(TrainError::Config)?;
@@ -700,6 +707,12 @@ mod tests {
         let err = super::train(&cfg, false, |_| {}).unwrap_err().to_string();
         assert!(err.contains("pairs.sun.elevation_deg"), "{err}");
         cfg.pairs.sun = None;
+        for bad in [0.0, 0.6, f64::NAN] {
+            cfg.pairs.positive_reach = bad;
+            let err = super::train(&cfg, false, |_| {}).unwrap_err().to_string();
+            assert!(err.contains("pairs.positive_reach"), "{bad}: {err}");
+        }
+        cfg.pairs.positive_reach = crate::pairs::QUARTER;
         cfg.pairs.conditions.clear();
         let err = super::train(&cfg, false, |_| {}).unwrap_err().to_string();
         assert!(err.contains("pairs.conditions"), "{err}");
