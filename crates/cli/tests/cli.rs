@@ -169,9 +169,14 @@ fn eval_retrieval_says_which_grid_it_measured_on() {
         );
         assert!(text.lines().next().unwrap().contains(header), "{text}");
         // The shipped pose-aware and no-pose models, sunny and overcast,
-        // each with eight rates that are percentages and an offset span:
-        // none for the model without the offset input.
-        let rows: Vec<&str> = text.lines().filter(|l| l.ends_with("% |")).collect();
+        // each with eight rates that are percentages, an offset span (none
+        // for the model without the offset input) and the bottom-half share
+        // of the views near their tile's edge — none on the overlapping
+        // grid, whose nearest tile centre is within a quarter tile.
+        let rows: Vec<&str> = text
+            .lines()
+            .filter(|l| l.starts_with("| pose-aware |") || l.starts_with("| no pose |"))
+            .collect();
         assert_eq!(rows.len(), 4, "{text}");
         for row in &rows {
             let cells: Vec<&str> = row.split('|').map(str::trim).collect();
@@ -181,15 +186,30 @@ fn eval_retrieval_says_which_grid_it_measured_on() {
             } else {
                 assert!(span > 0.0 && span < 2.0, "{row}");
             }
-        }
-        for row in rows {
-            let rates: Vec<f64> = row
-                .split(['|', '/'])
-                .filter_map(|c| c.trim().strip_suffix('%'))
-                .map(|c| c.parse().unwrap())
+            let (rates, near) = cells[cells.len() - 2].split_once(" / ").unwrap();
+            let rates: Vec<f64> = cells[3..cells.len() - 4]
+                .iter()
+                .chain(&cells[cells.len() - 3..cells.len() - 2])
+                .chain(&[rates])
+                .flat_map(|c| c.split(" / "))
+                .map(|c| c.strip_suffix('%').unwrap().parse().unwrap())
                 .collect();
             assert_eq!(rates.len(), 8, "{row}");
             assert!(rates.iter().all(|r| (0.0..=100.0).contains(r)), "{row}");
+            if stride.is_some() {
+                assert_eq!(near, "– (no view near)", "{row}");
+            } else if near != "– (no view near)" {
+                let (b, share) = near
+                    .strip_suffix("% of views)")
+                    .unwrap()
+                    .split_once("% (")
+                    .unwrap();
+                let (b, share): (f64, f64) = (b.parse().unwrap(), share.parse().unwrap());
+                assert!(
+                    (0.0..=100.0).contains(&b) && share > 0.0 && share <= 100.0,
+                    "{row}"
+                );
+            }
         }
         // The figures of the first query: the panel (query at 360 × 180
         // beside six tiles of 180 px) and the heat map over the square city.

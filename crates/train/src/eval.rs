@@ -65,7 +65,21 @@ pub struct Recall {
     /// (docs/experiments/heading-bins.md).
     #[serde(default)]
     pub bottom_half: f64,
+    /// Fraction of queries whose pose is near its true tile's edge (an
+    /// offset component of at least [`NEAR_EDGE`]), and [`Recall::bottom_half`]
+    /// over those alone (`None` when there are none, as on a grid of
+    /// overlapping tiles, whose nearest centre is always within a quarter
+    /// tile). A model trained on positives centred near the pose can see
+    /// such views as foreign to their own tile (heading-bins.md).
+    #[serde(default)]
+    pub near_edge: f64,
+    #[serde(default)]
+    pub bottom_half_near_edge: Option<f64>,
 }
+
+/// The offset component, in tiles, from which a pose counts as near its
+/// tile's edge: within a tenth of a tile of it.
+pub const NEAR_EDGE: f64 = 0.4;
 
 /// Unit descriptors of every tile of `grid`, row-major [tiles × turns × D]
 /// (one turn per heading bin of the model, one when its tiles are north-up).
@@ -263,6 +277,8 @@ pub fn recall_at(
     let n = grid.len();
     let (mut r1, mut r5, mut r1pct, mut hit, mut done) = (0, 0, 0, 0, 0);
     let mut bottom_half = 0;
+    // Queries near their tile's edge, and those of them in the bottom half.
+    let (mut near, mut near_bottom) = (0, 0);
     // [road-centred, off-road-centred] × [queries, recalled at 1%].
     let mut by_centre = [[0usize; 2]; 2];
     let mut gap2 = 0.0f64;
@@ -296,6 +312,10 @@ pub fn recall_at(
         let beats = (n - 1 - rank) as f64 / (n - 1).max(1) as f64;
         beaten += beats;
         bottom_half += usize::from(beats < 0.5);
+        if truth.offset.dx.abs().max(truth.offset.dy.abs()) >= NEAR_EDGE {
+            near += 1;
+            near_bottom += usize::from(beats < 0.5);
+        }
         let kind = usize::from(!on_road(city.plan().surface(grid.centre(truth.tile))));
         by_centre[kind][0] += 1;
         by_centre[kind][1] += usize::from(rank < top_pct);
@@ -322,6 +342,8 @@ pub fn recall_at(
         beaten: beaten / done.max(1) as f64,
         offset_span: span / done.max(1) as f64,
         bottom_half: f(bottom_half),
+        near_edge: f(near),
+        bottom_half_near_edge: (near > 0).then(|| near_bottom as f64 / near as f64),
     }
 }
 

@@ -66,7 +66,7 @@ pub(super) fn run(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
         n = a.retrieval_offsets
     );
     println!(
-        "| model | condition | recall@1 | recall@5 | recall@1% | hit rate | recall@1%, true tile centred on a road / not | offset span | tiles beaten | true tile in the bottom half |"
+        "| model | condition | recall@1 | recall@5 | recall@1% | hit rate | recall@1%, true tile centred on a road / not | offset span | tiles beaten | true tile in the bottom half: all / pose near its edge |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
     let mut wrote = String::new();
@@ -81,8 +81,13 @@ pub(super) fn run(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
                 None => test.recall(model, &tiles, a.queries, setting, 2024),
                 Some(poses) => test.recall_at(model, &tiles, poses, setting),
             };
+            // Near: within a tenth of a tile of the true tile's edge.
+            let near = match r.bottom_half_near_edge {
+                Some(b) => format!("{:.1}% ({:.0}% of views)", 100.0 * b, 100.0 * r.near_edge),
+                None => "– (no view near)".to_string(),
+            };
             println!(
-                "| {name} | {condition} | {:.1}% | {:.1}% | {:.1}% | {:.1}% | {:.1}% / {:.1}% | {:.1e} | {:.1}% | {:.1}% |",
+                "| {name} | {condition} | {:.1}% | {:.1}% | {:.1}% | {:.1}% | {:.1}% / {:.1}% | {:.1e} | {:.1}% | {:.1}% / {near} |",
                 100.0 * r.r1,
                 100.0 * r.r5,
                 100.0 * r.r1pct,
