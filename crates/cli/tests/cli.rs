@@ -256,7 +256,10 @@ fn eval_retrieval_takes_its_views_along_drives_when_asked() {
             .contains("4 views along drives"),
         "{text}"
     );
-    let rows = text.lines().filter(|l| l.ends_with("% |")).count();
+    let rows = text
+        .lines()
+        .filter(|l| l.starts_with("| pose-aware | sunny |") || l.starts_with("| no pose | sunny |"))
+        .count();
     assert_eq!(rows, 2, "pose-aware and no pose, sunny: {text}");
 }
 
