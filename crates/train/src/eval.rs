@@ -311,10 +311,11 @@ pub fn recall_at(
         r1pct += usize::from(rank < top_pct);
         let beats = (n - 1 - rank) as f64 / (n - 1).max(1) as f64;
         beaten += beats;
-        bottom_half += usize::from(beats < 0.5);
+        let in_bottom = usize::from(beats < 0.5);
+        bottom_half += in_bottom;
         if truth.offset.dx.abs().max(truth.offset.dy.abs()) >= NEAR_EDGE {
             near += 1;
-            near_bottom += usize::from(beats < 0.5);
+            near_bottom += in_bottom;
         }
         let kind = usize::from(!on_road(city.plan().surface(grid.centre(truth.tile))));
         by_centre[kind][0] += 1;

@@ -1,8 +1,8 @@
 //! Training examples (`DESIGN.md` §5): a ground view at a pose, its
-//! positive tile (centred within T/4 of the pose, or `positive_reach`) and a semi-positive tile
-//! (containing the pose, off-centre), with the pose relative to each tile;
-//! negatives come from the other examples of a batch, seen at a random
-//! in-tile offset. Drawn from the synthetic city ([`example`]) or from a
+//! positive tile (centred within T/4 of the pose, or `positive_reach`) and
+//! a semi-positive tile (containing the pose, off-centre), with the pose
+//! relative to each tile; negatives come from the other examples of a
+//! batch, seen at a random in-tile offset. Drawn from the synthetic city ([`example`]) or from a
 //! VIGOR dataset ([`VigorExamples`]), whose panoramas are cropped to the
 //! field of view at a random heading.
 
@@ -319,7 +319,9 @@ pub fn example_at(
     let positive_offset = [rng.random_range(-r..r), rng.random_range(-r..r)];
     let semi_offset = loop {
         let o: [f64; 2] = [rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)];
-        if o[0].abs().max(o[1].abs()) > 0.25 {
+        // Off-centre: beyond the default positive's quarter tile, whatever
+        // `positive_reach` is (at ½ nothing would be left beyond it).
+        if o[0].abs().max(o[1].abs()) > QUARTER {
             break o;
         }
     };
