@@ -66,21 +66,34 @@ pub enum DbError {
     },
 }
 
-/// Why descriptors cannot be a model's: the first tile (grid index) whose
-/// descriptor has a non-finite value or is neither of unit length nor zero
-/// (the network writes unit vectors, or zero where its features vanish;
-/// random bytes, a truncated write or a NaN-producing input are caught
-/// here), or `None` when all are sound.
-pub fn unsound_descriptor(values: &[f32], dim: usize, first_index: usize) -> Option<String> {
+/// Why descriptors cannot be a model's: the first tile (grid index, and its
+/// turn when a tile has several) whose descriptor has a non-finite value or
+/// is neither of unit length nor zero (the network writes unit vectors, or
+/// zero where its features vanish; random bytes, a truncated write or a
+/// NaN-producing input are caught here), or `None` when all are sound.
+/// `first_row` is the descriptor row (`tile · turns + turn`) of `values`'
+/// first descriptor.
+pub fn unsound_descriptor(
+    values: &[f32],
+    dim: usize,
+    turns: usize,
+    first_row: usize,
+) -> Option<String> {
+    let turns = turns.max(1);
+    let which = |row: usize| match turns {
+        1 => format!("tile {row}"),
+        _ => format!("tile {}, turn {}", row / turns, row % turns),
+    };
     for (k, d) in values.chunks(dim.max(1)).enumerate() {
-        let index = first_index + k;
+        let row = first_row + k;
         if let Some(v) = d.iter().find(|v| !v.is_finite()) {
-            return Some(format!("tile {index}: descriptor holds {v}"));
+            return Some(format!("{}: descriptor holds {v}", which(row)));
         }
         let norm = d.iter().map(|v| f64::from(*v).powi(2)).sum::<f64>().sqrt();
         if (norm - 1.0).abs() > 1e-3 && norm > 1e-6 {
             return Some(format!(
-                "tile {index}: descriptor of length {norm:.4}, not a unit vector"
+                "{}: descriptor of length {norm:.4}, not a unit vector",
+                which(row)
             ));
         }
     }
@@ -231,7 +244,7 @@ impl Database {
         };
         // A few milliseconds per thousand tiles: damage is found here, not
         // as a silently wrong likelihood.
-        if let Some(why) = unsound_descriptor(db.descriptors(), db.meta.dim, 0) {
+        if let Some(why) = unsound_descriptor(db.descriptors(), db.meta.dim, db.meta.turns, 0) {
             return Err(bad(why));
         }
         Ok(db)
@@ -440,7 +453,7 @@ pub fn build(
             .chunks_exact(4)
             .map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes")))
             .collect();
-        Ok(unsound_descriptor(&values, meta.dim, k * batch * meta.turns).is_none())
+        Ok(unsound_descriptor(&values, meta.dim, meta.turns, k * batch * meta.turns).is_none())
     };
     let mut finished = vec![false; chunks];
     for (k, f) in finished.iter_mut().enumerate() {
@@ -476,7 +489,9 @@ pub fn build(
         }
         let refs: Vec<&RgbImage> = images.iter().collect();
         let values = model.tile_descriptors(&refs);
-        if let Some(why) = unsound_descriptor(&values, meta.dim, range.start * meta.turns) {
+        if let Some(why) =
+            unsound_descriptor(&values, meta.dim, meta.turns, range.start * meta.turns)
+        {
             return Err(DbError::Format {
                 path: path.display().to_string(),
                 why: format!("the model gave an unusable descriptor, not written: {why}"),

@@ -405,3 +405,27 @@ fn a_heading_bins_model_stores_each_tile_in_every_turn() {
     .expect("a source that cannot turn is refused");
     assert!(err.to_string().contains("cannot be turned"), "{err}");
 }
+
+/// A damaged descriptor is named by its tile (and, with heading bins, its
+/// turn), not by its row: "tile 1599" of a 100-tile database misled.
+#[test]
+fn an_unsound_descriptor_names_its_tile_and_turn() {
+    let unit = [1.0f32, 0.0];
+    let mut values: Vec<f32> = unit.repeat(5);
+    values[7] = 3.0; // row 3: length √10
+    let one = rewag_db::unsound_descriptor(&values, 2, 1, 0).unwrap();
+    assert!(
+        one.starts_with("tile 3: descriptor of length 3.1623"),
+        "{one}"
+    );
+    let turned = rewag_db::unsound_descriptor(&values, 2, 2, 0).unwrap();
+    assert!(turned.starts_with("tile 1, turn 1:"), "{turned}");
+    // A chunk that starts at row 4 (tile 2, turn 0) counts from there.
+    values[9] = f32::NAN;
+    let later = rewag_db::unsound_descriptor(&values[8..], 2, 2, 4).unwrap();
+    assert!(
+        later.starts_with("tile 2, turn 0: descriptor holds NaN"),
+        "{later}"
+    );
+    assert_eq!(rewag_db::unsound_descriptor(&unit.repeat(3), 2, 4, 0), None);
+}
