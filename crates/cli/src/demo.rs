@@ -27,7 +27,7 @@ pub fn default_model(name: &str) -> PathBuf {
 
 #[derive(Args, Debug)]
 pub struct DemoArgs {
-    /// The model (default: the shipped models/synthetic-small.safetensors).
+    /// The model (default: the shipped models/synthetic-bins16.safetensors).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Output folder: database, track, table and figures.
@@ -66,7 +66,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let model_path = a
         .model
         .clone()
-        .unwrap_or_else(|| default_model("synthetic-small.safetensors"));
+        .unwrap_or_else(|| default_model("synthetic-bins16.safetensors"));
     let filter = crate::flags::FilterArgs::new(a.particles, a.similarity_sigma, a.seed);
     let drive_args = DriveArgs::from_spec(&rewag_eval::DriveSpec::synthetic(
         a.seed,

@@ -307,7 +307,7 @@ fn calibrate_writes_a_sigma_that_the_demo_then_uses() {
     let out = tempfile::tempdir().unwrap();
     let dir = out.path().to_str().unwrap();
     let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../models/synthetic-small.safetensors");
+        .join("../../models/synthetic-bins16.safetensors");
     // The shipped weights without their stored σ: calibrate must add one.
     let device = burn::tensor::Device::flex();
     let mut original = rewag_net::Model::load(&shipped, None, &device).unwrap();
@@ -477,7 +477,7 @@ fn frames_from_another_city_and_a_prior_outside_the_database_are_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let db = tmp.path().join("city7.db.safetensors");
     let model = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../models/synthetic-small.safetensors");
+        .join("../../models/synthetic-bins16.safetensors");
     let model = model.to_str().unwrap();
     let built = rewag(&[
         "build-db",
@@ -629,7 +629,7 @@ fn a_geotiff_that_misses_the_area_is_refused() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let tiff = root.join("../shared/data/geotiff/cogeo.tif");
     assert!(tiff.exists(), "missing shared data {}", tiff.display());
-    let model = root.join("models/synthetic-small.safetensors");
+    let model = root.join("models/synthetic-bins16.safetensors");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("db.safetensors");
     let build_at = |origin: &str| {

@@ -31,7 +31,7 @@ fn eval_prints_the_libraries_results() {
     );
 
     let path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/synthetic-small.safetensors");
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/synthetic-bins16.safetensors");
     let model = rewag_net::Model::load(&path, None, &burn::tensor::Device::flex()).unwrap();
     let settings = Settings {
         out: dir.path().to_path_buf(),

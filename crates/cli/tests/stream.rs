@@ -18,7 +18,7 @@ fn ok(o: &std::process::Output) {
 
 fn model() -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../models/synthetic-small.safetensors")
+        .join("../../models/synthetic-bins16.safetensors")
         .to_string_lossy()
         .into_owned()
 }

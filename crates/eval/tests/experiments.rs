@@ -6,7 +6,7 @@ use std::path::Path;
 
 fn model() -> rewag_net::Model {
     let path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/synthetic-small.safetensors");
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/synthetic-bins16.safetensors");
     rewag_net::Model::load(&path, None, &burn::tensor::Device::flex())
         .unwrap_or_else(|e| panic!("the shipped model {}: {e}", path.display()))
 }

@@ -28,7 +28,7 @@ pub struct Model {
 
 #[pymethods]
 impl Model {
-    /// Loads a model file (`models/synthetic-small.safetensors`).
+    /// Loads a model file (`models/synthetic-bins16.safetensors`).
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Self> {
         let inner = rewag_net::Model::load(&path, None, &burn::tensor::Device::flex())

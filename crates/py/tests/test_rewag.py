@@ -17,7 +17,7 @@ import pytest
 import rewag
 
 ROOT = Path(__file__).resolve().parents[3]
-MODEL = ROOT / "models" / "synthetic-small.safetensors"
+MODEL = ROOT / "models" / "synthetic-bins16.safetensors"
 CLI = Path(os.environ.get("REWAG_BIN", ROOT / "target" / "release" / "rewag"))
 
 # A 1 km city: 289 tiles, built in seconds with the small model.

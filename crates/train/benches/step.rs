@@ -1,5 +1,6 @@
-//! One training step of the shipped recipe (`configs/synthetic-small.toml`
-//! on one training city), in parts: rendering a step's examples, and the
+//! One training step of the 128-px north-up recipe
+//! (`configs/synthetic-small.toml`, shipped until session 24 and the one
+//! docs/performance.md times, on one training city), in parts: rendering a step's examples, and the
 //! step itself (mining, forward, backward, Adam) on examples rendered
 //! before; `rewag bench train` prints the finer split and the reference.
 
@@ -11,19 +12,19 @@ use rewag_train::sampling::StepInput;
 use rewag_train::step::Temperature;
 use rewag_train::trainer::{inference_copy, optimizer, train_step, ExampleSource, TrainConfig};
 
-fn shipped() -> TrainConfig {
+fn north_up() -> TrainConfig {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../configs/synthetic-small.toml"
     );
-    let text = std::fs::read_to_string(path).expect("the shipped recipe");
-    let mut cfg: TrainConfig = toml::from_str(&text).expect("the shipped recipe parses");
+    let text = std::fs::read_to_string(path).expect("the north-up recipe");
+    let mut cfg: TrainConfig = toml::from_str(&text).expect("the north-up recipe parses");
     cfg.cities = 1;
     cfg
 }
 
 fn step(c: &mut Criterion) {
-    let cfg = shipped();
+    let cfg = north_up();
     let source = ExampleSource::open(&cfg).unwrap();
     let ExampleSource::Cities(cities) = &source else {
         unreachable!("the shipped recipe trains on synthetic cities")

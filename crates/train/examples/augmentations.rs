@@ -5,7 +5,8 @@
 //!
 //!   cargo run --release -p rewag-train --example augmentations -- OUT.png [RECIPE.toml] [SEED]
 //!
-//! Each augmentation is the recipe's (default `configs/synthetic-small.toml`):
+//! Each augmentation is the recipe's (default `configs/synthetic-small.toml`,
+//! whose augmentation is the shipped recipe's, drawn at its 128 × 64):
 //! the view rendered under a sun drawn from `[pairs.sun]` when it has one,
 //! then Fancy PCA and `[photometric]`, at the sunny view's FOV so that the
 //! nine line up.

@@ -251,7 +251,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         a.sigma_scale
     );
     let settings = a.settings();
-    let main = load_model(&model_or_default(&a.model, "synthetic-small.safetensors"))?;
+    let main = load_model(&model_or_default(&a.model, "synthetic-bins16.safetensors"))?;
     let Some(experiment) = a.experiment.localization() else {
         return retrieval::run(&a, &main, settings.tile_stride);
     };
