@@ -63,7 +63,9 @@ pub struct LocalizeArgs {
 
 /// The database `localize` was given, checked against the model. Per-particle
 /// headings converge far more often on overlapping tiles
-/// (docs/experiments/no-compass.md): say so when it has none.
+/// (docs/experiments/no-compass.md), and less often with the shipped
+/// heading-bins model than with the north-up one (docs/live-vehicle.md):
+/// say so.
 fn open_database(path: &Path, model: &Model, config: &LocalizerConfig) -> Result<Database> {
     let db = Database::open(path)?;
     db.check_model(model)?;
@@ -73,6 +75,14 @@ fn open_database(path: &Path, model: &Model, config: &LocalizerConfig) -> Result
             "note: without a trusted compass, a database of overlapping tiles converges far more often \
              (build-db --tile-stride {:.0}: 59 of 60 drives against 47 of 60; docs/live-vehicle.md)",
             grid.tile_side() / 2.0
+        );
+    }
+    if config.compass.per_particle() && model.config.heading_bins > 0 {
+        eprintln!(
+            "note: without a trusted compass, this model ({} heading bins) converged on 50 of 60 \
+             C-1-like drives on overlapping tiles, the north-up models/synthetic-small.safetensors \
+             on 59 of 60 (docs/live-vehicle.md)",
+            model.config.heading_bins
         );
     }
     Ok(db)

@@ -128,7 +128,7 @@ fn the_stream_gives_the_batch_estimates_and_survives_bad_lines() {
     let tmp = tempfile::tempdir().unwrap();
     let (db, seq) = setup(tmp.path());
     let batch = tmp.path().join("batch");
-    ok(&rewag(&[
+    let batch_run = rewag(&[
         "localize",
         "--model",
         &model(),
@@ -143,7 +143,11 @@ fn the_stream_gives_the_batch_estimates_and_survives_bad_lines() {
         "3",
         "--out",
         batch.to_str().unwrap(),
-    ]));
+    ]);
+    ok(&batch_run);
+    // With a compass, the heading-bins model's no-compass note stays out.
+    let notes = String::from_utf8_lossy(&batch_run.stderr);
+    assert!(!notes.contains("heading bins"), "{notes}");
     let track = std::fs::read_to_string(batch.join("track.csv")).unwrap();
     let batch_en: Vec<(f64, f64)> = track
         .lines()
@@ -272,6 +276,13 @@ fn without_a_compass_a_seeded_drive_converges_and_finds_its_heading() {
     assert!(
         stderr.contains("build-db --tile-stride 30"),
         "no overlap note: {stderr}"
+    );
+    // The shipped model has heading bins, which converge less often
+    // without a compass: the run says so and names the alternative.
+    assert!(
+        stderr.contains("(16 heading bins) converged on")
+            && stderr.contains("models/synthetic-small.safetensors"),
+        "no heading-bins note: {stderr}"
     );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
