@@ -14,7 +14,11 @@ use rewag_world::{City, CityConfig, Condition, Style};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// The shipped model, found from the working directory or the checkout.
+/// The file name of the shipped model, under `models/`: the default of
+/// `demo` and `eval` (models/README.md).
+pub const SHIPPED_MODEL: &str = "synthetic-bins16.safetensors";
+
+/// A shipped model, found from the working directory or the checkout.
 pub fn default_model(name: &str) -> PathBuf {
     let here = Path::new("models").join(name);
     if here.exists() {
@@ -66,7 +70,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let model_path = a
         .model
         .clone()
-        .unwrap_or_else(|| default_model("synthetic-bins16.safetensors"));
+        .unwrap_or_else(|| default_model(SHIPPED_MODEL));
     let filter = crate::flags::FilterArgs::new(a.particles, a.similarity_sigma, a.seed);
     let drive_args = DriveArgs::from_spec(&rewag_eval::DriveSpec::synthetic(
         a.seed,

@@ -79,10 +79,9 @@ fn open_database(path: &Path, model: &Model, config: &LocalizerConfig) -> Result
     }
     if config.compass.per_particle() && model.config.heading_bins > 0 {
         eprintln!(
-            "note: without a trusted compass, this model ({} heading bins) converged on 50 of 60 \
-             C-1-like drives on overlapping tiles, the north-up models/synthetic-small.safetensors \
-             on 59 of 60 (docs/live-vehicle.md)",
-            model.config.heading_bins
+            "note: without a trusted compass, heading-bins models converge less often: the shipped \
+             one (16 heading bins) converged on 50 of 60 C-1-like drives on overlapping tiles, the \
+             north-up models/synthetic-small.safetensors on 59 of 60 (docs/live-vehicle.md)"
         );
     }
     Ok(db)

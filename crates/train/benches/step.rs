@@ -1,8 +1,9 @@
 //! One training step of the 128-px north-up recipe
 //! (`configs/synthetic-small.toml`, shipped until session 24 and the one
-//! docs/performance.md times, on one training city), in parts: rendering a step's examples, and the
-//! step itself (mining, forward, backward, Adam) on examples rendered
-//! before; `rewag bench train` prints the finer split and the reference.
+//! docs/performance.md times, on one training city), in parts: rendering
+//! a step's examples, and the step itself (mining, forward, backward,
+//! Adam) on examples rendered before; `rewag bench train` prints the finer
+//! split and the reference.
 
 use burn::tensor::Device;
 use criterion::{criterion_group, criterion_main, Criterion};

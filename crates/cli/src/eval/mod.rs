@@ -4,7 +4,7 @@
 //! seed.
 
 use crate::db::{load_model, progress_printer};
-use crate::demo::default_model;
+use crate::demo::{default_model, SHIPPED_MODEL};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use rewag_eval::{mean_of, wilson_interval, ArmResult, Event, HeadingErrors, Models, Settings};
@@ -251,7 +251,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         a.sigma_scale
     );
     let settings = a.settings();
-    let main = load_model(&model_or_default(&a.model, "synthetic-bins16.safetensors"))?;
+    let main = load_model(&model_or_default(&a.model, SHIPPED_MODEL))?;
     let Some(experiment) = a.experiment.localization() else {
         return retrieval::run(&a, &main, settings.tile_stride);
     };
