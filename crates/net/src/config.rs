@@ -204,13 +204,13 @@ pub fn bin_up(bin: usize, bins: usize) -> f64 {
 }
 
 /// A pose (heading ψ, offset δ east/north) in the axes of a tile turned so
-/// that `up` faces its top: ψ − up in (−π, π] and δ in (right, up). The
+/// that `up` faces its top: ψ − up in [−π, π) and δ in (right, up). The
 /// turned tile's right is (cos θ, −sin θ) in (east, north), its up
 /// (sin θ, cos θ).
 pub fn in_turn(up: f64, heading: f64, dx: f64, dy: f64) -> (f32, f32, f32) {
     let (s, c) = up.sin_cos();
     (
-        wrap_pi(heading - up) as f32,
+        rewag_geo::heading::diff_rad(heading, up) as f32,
         (dx * c - dy * s) as f32,
         (dx * s + dy * c) as f32,
     )
@@ -232,17 +232,6 @@ pub fn tile_pose(bins: usize, heading: f64, dx: f64, dy: f64) -> TilePose {
         heading,
         dx,
         dy,
-    }
-}
-
-/// An angle (radians) in (−π, π].
-pub fn wrap_pi(a: f64) -> f64 {
-    let t = std::f64::consts::TAU;
-    let r = a.rem_euclid(t);
-    if r > std::f64::consts::PI {
-        r - t
-    } else {
-        r
     }
 }
 

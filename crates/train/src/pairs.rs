@@ -170,6 +170,36 @@ pub struct Example {
     /// a model with heading bins (`NetConfig::heading_bins`): the bin
     /// nearest the camera's. None: the tiles are north-up.
     pub up: Option<f64>,
+    /// The positive tile as a particle at a wrong heading would see it:
+    /// rendered when [`ExampleTiles::turned`] asks for it.
+    pub turned: Option<TurnedTile>,
+}
+
+/// The positive tile turned for a wrong heading (at least
+/// [`WRONG_HEADING_DEG`] off the camera's), as a model with heading bins
+/// scores a particle at that heading: against the turn nearest it.
+#[derive(Debug, Clone)]
+pub struct TurnedTile {
+    /// The wrong heading, radians clockwise from north.
+    pub heading: f64,
+    /// The heading that faces up in `image`.
+    pub up: f64,
+    pub image: RgbImage,
+}
+
+/// Least difference (degrees) of a wrong-heading negative's heading from
+/// the true one.
+pub const WRONG_HEADING_DEG: f64 = 30.0;
+
+/// A heading (radians) at least [`WRONG_HEADING_DEG`] from `truth`, either way.
+pub fn wrong_heading(truth: f64, rng: &mut impl Rng) -> f64 {
+    let least = WRONG_HEADING_DEG.to_radians();
+    let turn = rng.random_range(least..std::f64::consts::PI);
+    if rng.random_bool(0.5) {
+        truth + turn
+    } else {
+        truth - turn
+    }
 }
 
 /// Which of an example's tiles besides the positive to render: a recipe
@@ -183,6 +213,11 @@ pub struct ExampleTiles {
     /// The model's heading bins: each tile turned so that the bin nearest
     /// the camera's heading faces up (0: north-up).
     pub heading_bins: usize,
+    /// Also the positive tile at a wrong heading's turn ([`TurnedTile`]),
+    /// with heading bins only: the negative that teaches such a model to
+    /// tell headings apart. Its heading is drawn after everything else, so
+    /// the rest of the example is the same either way.
+    pub turned: bool,
 }
 
 impl ExampleTiles {
@@ -190,6 +225,7 @@ impl ExampleTiles {
         semi: true,
         hard: true,
         heading_bins: 0,
+        turned: false,
     };
 }
 
@@ -331,6 +367,15 @@ pub fn example_at(
             break o;
         }
     };
+    let turned = (tiles.turned && tiles.heading_bins > 0).then(|| {
+        let heading = wrong_heading(heading, rng);
+        let up = rewag_net::config::tile_pose(tiles.heading_bins, heading, 0.0, 0.0).up;
+        TurnedTile {
+            heading,
+            up,
+            image: tile_up(city, cfg, centre(positive_offset), Some(up)),
+        }
+    });
     Example {
         position,
         heading,
@@ -342,6 +387,7 @@ pub fn example_at(
         hard: tiles.hard.then(|| tile_at(hard_offset)),
         hard_centre: centre(hard_offset),
         up,
+        turned,
     }
 }
 
@@ -434,6 +480,7 @@ impl VigorExamples {
             semi: Some(read_rgb(&self.data.satellite_path(&s.city, &semi.tile))?),
             hard: Some(read_rgb(&self.data.satellite_path(&s.city, hard))?),
             hard_centre: Enu::new(0.0, 0.0),
+            turned: None,
             up: None,
         })
     }
@@ -478,6 +525,7 @@ mod tests {
             semi: false,
             hard: false,
             heading_bins: 0,
+            turned: false,
         };
         let mut rng = Pcg64Mcg::seed_from_u64(9);
         for (reach, widest_below) in [(super::QUARTER, 0.25), (0.5, 0.5)] {

@@ -107,6 +107,7 @@ pub fn batch_at(
         semi: cfg.loss_at(step).uses_semis(),
         hard: cfg.mining_pool == 0,
         heading_bins: cfg.net.heading_bins,
+        turned: cfg.wrong_heading_negatives,
     };
     (0..cfg.batch)
         .into_par_iter()

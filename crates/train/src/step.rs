@@ -1,7 +1,7 @@
 //! One training step on a batch of examples.
 
 use crate::loss::{info_nce, soft_margin_triplet, Trinomial};
-use crate::pairs::{AnywhereTile, Example};
+use crate::pairs::{wrong_heading, AnywhereTile, Example};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Tensor, TensorData};
 use rand::Rng;
@@ -125,10 +125,12 @@ pub struct Negatives {
     /// within its tile, as the particles of the true tile must be told apart.
     pub wrong_offset: bool,
     /// Also each positive tile seen at its true offset but a heading at
-    /// least [`WRONG_HEADING_DEG`] off, for models whose pose input has the
+    /// least [`crate::pairs::WRONG_HEADING_DEG`] off, for models whose pose input has the
     /// heading: the pairs that teach it to tell headings apart, as the
     /// particles of a filter without a compass must be
-    /// (docs/experiments/no-compass.md).
+    /// (docs/experiments/no-compass.md). With heading bins the tile is
+    /// the one turned for that heading, which each example then carries
+    /// ([`crate::pairs::TurnedTile`]).
     pub wrong_heading: bool,
     /// Score each tile-level negative (the hard one and the in-batch ones)
     /// at one offset in each cell of a 3 × 3 grid over the tile and keep the
@@ -144,21 +146,6 @@ const OFFSET_CELLS: usize = 3;
 /// Least distance (tile sides, either axis) of a wrong-offset negative's
 /// offset from the true one.
 pub const WRONG_OFFSET: f64 = 0.35;
-
-/// Least difference (degrees) of a wrong-heading negative's heading from
-/// the true one.
-pub const WRONG_HEADING_DEG: f64 = 30.0;
-
-/// A heading (radians) at least [`WRONG_HEADING_DEG`] from `truth`, either way.
-fn wrong_heading(truth: f64, rng: &mut impl Rng) -> f64 {
-    let least = WRONG_HEADING_DEG.to_radians();
-    let turn = rng.random_range(least..std::f64::consts::PI);
-    if rng.random_bool(0.5) {
-        truth + turn
-    } else {
-        truth - turn
-    }
-}
 
 /// An in-tile offset in [−½, ½]² at least [`WRONG_OFFSET`] from `truth`.
 fn wrong_offset(truth: [f64; 2], rng: &mut impl Rng) -> [f64; 2] {
@@ -179,9 +166,9 @@ fn centred_contains(centre: Enu, e: &Example, t: f64) -> bool {
 }
 
 /// A batch's images as network input: its examples' positive tiles, their
-/// semi-positive tiles (when the loss uses them), their hard negatives and
-/// the anywhere tiles [(2 or 3)·B + A, 3, H, W], and its ground views
-/// [B, 3, h, w].
+/// semi-positive tiles (when the loss uses them), their hard negatives,
+/// the anywhere tiles and their turned tiles (when they carry them)
+/// [(2 or 3)·B + A (+ B), 3, H, W], and its ground views [B, 3, h, w].
 pub struct BatchImages {
     pub tiles: Tensor<4>,
     pub grounds: Tensor<4>,
@@ -206,6 +193,7 @@ impl BatchImages {
                     .expect("every hard negative is rendered or mined before the step")
             }))
             .chain(anywhere.iter().map(|t| &t.image))
+            .chain(turned_tiles(batch).into_iter().flatten())
             .collect();
         Self {
             tiles: preprocess::batch(&tiles, c.sat_size, c.normalization, &model.device),
@@ -213,6 +201,14 @@ impl BatchImages {
             semis,
         }
     }
+}
+
+/// The examples' turned tiles, when every one carries one.
+fn turned_tiles(batch: &[Example]) -> Option<Vec<&image::RgbImage>> {
+    batch
+        .iter()
+        .map(|e| e.turned.as_ref().map(|t| &t.image))
+        .collect()
 }
 
 /// What a batch scores: for each example the same number N of poses, each
@@ -231,7 +227,8 @@ struct Plan {
     /// offset and at a wrong heading, each when asked for and possible.
     extra: usize,
     /// [B·N] poses and tiles (indices into the layout with semi-positives:
-    /// positives 0..B, semi-positives B..2B, hard 2B..3B, anywhere 3B..).
+    /// positives 0..B, semi-positives B..2B, hard 2B..3B, anywhere
+    /// 3B..3B + A, turned 3B + A..).
     poses: Vec<[f32; 4]>,
     targets: Vec<usize>,
     /// [B·M], M = tn + extra.
@@ -252,6 +249,12 @@ impl Plan {
         let offset_aware = c.pose.uses_offset();
         let wrong = negatives.wrong_offset && offset_aware;
         let turned = negatives.wrong_heading && c.pose.dim() > 0;
+        // With heading bins a wrong heading is scored against its own turn.
+        let own_turn = turned && c.heading_bins > 0;
+        assert!(
+            !own_turn || turned_tiles(batch).is_some(),
+            "a heading-bins model's wrong-heading negatives need each example's turned tile (ExampleTiles::turned)"
+        );
         let k = if negatives.best_offset && offset_aware {
             OFFSET_CELLS * OFFSET_CELLS
         } else {
@@ -289,9 +292,17 @@ impl Plan {
             if wrong {
                 poses.push(at(wrong_offset(e.positive_offset, rng)));
             }
-            if turned {
-                poses.push(at_heading(wrong_heading(e.heading, rng), e.positive_offset));
-            }
+            let turned_target = if own_turn {
+                let t = e.turned.as_ref().expect("checked above");
+                let o = e.positive_offset;
+                poses.push(c.encode_in(Some(t.up), t.heading, o[0], o[1]));
+                3 * b + a + i
+            } else {
+                if turned {
+                    poses.push(at_heading(wrong_heading(e.heading, rng), e.positive_offset));
+                }
+                i
+            };
             let tile_negatives = [2 * b + i]
                 .into_iter()
                 .chain((0..b).filter(|&j| j != i))
@@ -302,7 +313,7 @@ impl Plan {
                     .into_iter()
                     .chain(tile_negatives)
                     .chain(wrong.then_some(i))
-                    .chain(turned.then_some(i)),
+                    .chain(turned.then_some(turned_target)),
             );
             valid.push(1.0f32); // the hard negative never contains the pose
             valid.extend(

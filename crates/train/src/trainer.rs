@@ -461,11 +461,6 @@ pub fn train(
     if let Some(sun) = &cfg.pairs.sun {
         sun.validate().map_err(TrainError::Config)?;
     }
-    if cfg.net.heading_bins > 0 && cfg.wrong_heading_negatives {
-        return Err(TrainError::Config(
-            "wrong_heading_negatives needs north-up tiles (net.heading_bins = 0): with heading bins a wrong heading is scored against another turn of the tile".into(),
-        ));
-    }
     if cfg.pairs.conditions.is_empty() {
         return Err(TrainError::Config(
             "pairs.conditions is empty: name at least one of sunny, overcast, dusk".into(),

@@ -583,44 +583,19 @@ fn heading_bins_turn_every_tile_of_an_example() {
     use rewag_net::shortcut::FrameScorer;
     let city = city();
     let cfg = small_pairs();
-    let net = NetConfig {
-        heading_bins: 8,
-        ..NetConfig::tiny()
-    };
-    let mut model = Model::new(net, &Device::flex(), 2).unwrap();
-    // Head weights large enough for the pose to matter (SAFA's
-    // initialization makes the attention nearly constant).
-    let head = &mut model.net.ground_head;
-    head.w1 = burn::module::Param::from_tensor((head.w1.val() * 60.0).detach());
-    head.w2 = burn::module::Param::from_tensor((head.w2.val() * 60.0).detach());
+    let model = binned_model();
     let c = &model.config;
     let tiles = ExampleTiles {
         heading_bins: 8,
         ..ExampleTiles::ALL
     };
     let mut rng = Pcg64Mcg::seed_from_u64(12);
-    let poses = [Enu::new(-300.0, 0.0), Enu::new(300.0, 0.0)];
-    let poses: Vec<Enu> = poses.iter().map(|&p| road_near(&city, p)).collect();
-    let batch: Vec<Example> = poses
-        .iter()
-        .map(|&p| example_at(&city, &cfg, p, tiles, &mut rng))
-        .collect();
+    let batch = two_binned(&city, tiles, 12);
     for e in &batch {
         let turn = c.tile_pose(e.heading, 0.0, 0.0);
         assert_eq!(e.up, Some(turn.up), "the bin nearest the heading");
-        let t = cfg.tile_side;
-        let centre = Enu::new(
-            e.position.x - e.positive_offset[0] * t,
-            e.position.y - e.positive_offset[1] * t,
-        );
-        let want = city.squares_turned(
-            centre,
-            t,
-            cfg.tile_px,
-            &[turn.up],
-            rewag_world::Condition::Sunny,
-        );
-        assert_eq!(e.positive, want[0], "the positive tile is turned");
+        let (centre, want) = positive_turned(&city, e, turn.up);
+        assert_eq!(e.positive, want, "the positive tile is turned");
         assert_ne!(e.positive, tile(&city, &cfg, centre), "…not north-up");
     }
     let s = scores(&model, &batch, &[], Negatives::default(), &mut rng);
@@ -645,6 +620,128 @@ fn heading_bins_turn_every_tile_of_an_example() {
         assert!(
             (north - want).abs() > 1e-3,
             "example {i}: the turn's axes changed nothing"
+        );
+    }
+}
+
+/// A tiny pose-aware model with 8 heading bins, its head weights large
+/// enough for the pose to matter (SAFA's initialization makes the
+/// attention nearly constant).
+fn binned_model() -> Model {
+    let net = NetConfig {
+        heading_bins: 8,
+        ..NetConfig::tiny()
+    };
+    let mut model = Model::new(net, &Device::flex(), 2).unwrap();
+    let head = &mut model.net.ground_head;
+    head.w1 = burn::module::Param::from_tensor((head.w1.val() * 60.0).detach());
+    head.w2 = burn::module::Param::from_tensor((head.w2.val() * 60.0).detach());
+    model
+}
+
+/// Two examples 600 m apart in `city`, with `tiles`, each with its own
+/// generator (seeded `seed` and `seed + 1`), as training draws them.
+fn two_binned(city: &City, tiles: ExampleTiles, seed: u64) -> Vec<Example> {
+    let poses = [Enu::new(-300.0, 0.0), Enu::new(300.0, 0.0)];
+    (0..2)
+        .map(|k| {
+            let mut rng = Pcg64Mcg::seed_from_u64(seed + k as u64);
+            example_at(
+                city,
+                &small_pairs(),
+                road_near(city, poses[k]),
+                tiles,
+                &mut rng,
+            )
+        })
+        .collect()
+}
+
+/// The centre of `e`'s positive tile and that tile turned so that the
+/// heading `up` faces its top, rendered afresh.
+fn positive_turned(city: &City, e: &Example, up: f64) -> (Enu, image::RgbImage) {
+    let cfg = small_pairs();
+    let t = cfg.tile_side;
+    let centre = Enu::new(
+        e.position.x - e.positive_offset[0] * t,
+        e.position.y - e.positive_offset[1] * t,
+    );
+    let mut turned =
+        city.squares_turned(centre, t, cfg.tile_px, &[up], rewag_world::Condition::Sunny);
+    (centre, turned.remove(0))
+}
+
+/// With heading bins a wrong-heading negative is the positive tile turned
+/// for the wrong heading (at least 30° off) and scored in that turn's axes,
+/// as a particle at the true place with that heading is; asking for it
+/// changes nothing else of the example.
+#[test]
+fn heading_bins_score_a_wrong_heading_against_its_own_turn() {
+    use rewag_net::preprocess;
+    use rewag_net::shortcut::FrameScorer;
+    let city = city();
+    let model = binned_model();
+    let c = &model.config;
+    let plain = ExampleTiles {
+        heading_bins: 8,
+        ..ExampleTiles::ALL
+    };
+    let turned = ExampleTiles {
+        turned: true,
+        ..plain
+    };
+    let batch = two_binned(&city, turned, 12);
+    let without = two_binned(&city, plain, 12);
+    for (e, w) in batch.iter().zip(&without) {
+        assert!(w.turned.is_none());
+        assert_eq!(
+            (e.position, e.heading, e.positive_offset),
+            (w.position, w.heading, w.positive_offset),
+            "the turned tile is drawn last"
+        );
+        assert!(e.positive == w.positive && e.ground == w.ground);
+        let t = e.turned.as_ref().expect("asked for");
+        let off = rewag_geo::heading::diff_rad(t.heading, e.heading).abs();
+        assert!(
+            off >= 30f64.to_radians() - 1e-9,
+            "{}° off",
+            off.to_degrees()
+        );
+        let turn = c.tile_pose(t.heading, 0.0, 0.0);
+        assert_eq!(t.up, turn.up, "the bin nearest the wrong heading");
+        let (_, want) = positive_turned(&city, e, turn.up);
+        assert!(t.image == want, "the positive tile in the wrong turn");
+        assert!(t.image != e.positive, "…not the positive's turn");
+    }
+    let negatives = Negatives {
+        tile_side: Some(60.0),
+        wrong_heading: true,
+        ..Negatives::default()
+    };
+    let s = scores(
+        &model,
+        &batch,
+        &[],
+        negatives,
+        &mut Pcg64Mcg::seed_from_u64(4),
+    );
+    let [b, m] = s.neg.dims();
+    assert_eq!(
+        [b, m],
+        [2, 3],
+        "hard, the other positive, the wrong heading"
+    );
+    let neg = values(s.neg);
+    for (i, e) in batch.iter().enumerate() {
+        let t = e.turned.as_ref().unwrap();
+        let image = preprocess::batch(&[&e.ground], c.ground_size, c.normalization, &model.device);
+        let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image)));
+        let (_, u) = c.encode_pose(t.heading, e.positive_offset[0], e.positive_offset[1]);
+        let want = scorer.similarity(&scorer.tile(&model.tile_descriptors(&[&t.image])), u);
+        let got = neg[i * m + m - 1];
+        assert!(
+            (got - want).abs() < 1e-4,
+            "example {i}: batch {got} vs {want}"
         );
     }
 }
