@@ -16,13 +16,20 @@ for path in sys.argv[1:]:
     m = rewag.Model.load(path)
     h, w = m.ground_size
     th, tw = m.tile_size
+    bins = m.heading_bins
     gaps = {d: [] for d in (15, 30, 60, 90, 180)}
     for f in frames:
         e, n, psi = f["east"], f["north"], f["camera_heading"]
         img = city.render_view(e, n, psi, 90.0, w, h)
-        # the tile centred on the pose: offset (0, 0)
-        tile = m.tile_descriptors([city.render_tile(e, n, 60.0, tw)])[0]
-        s0 = m.similarity(img, tile, (0.0, 0.0), psi)
+
+        def score(heading):
+            # the tile centred on the pose: offset (0, 0); with heading bins
+            # the turn nearest the heading
+            up = None if bins == 0 else (round(heading / (360 / bins)) % bins) * 360 / bins
+            tile = m.tile_descriptors([city.render_tile(e, n, 60.0, tw, "sunny", up)])[0]
+            return m.similarity(img, tile, (0.0, 0.0), heading)
+
+        s0 = score(psi)
         for d in gaps:
-            gaps[d].append(s0 - 0.5 * (m.similarity(img, tile, (0.0, 0.0), psi + d) + m.similarity(img, tile, (0.0, 0.0), psi - d)))
+            gaps[d].append(s0 - 0.5 * (score(psi + d) + score(psi - d)))
     print(path.split("/")[-1], " ".join(f"{d}°: {np.mean(g):.4f}" for d, g in gaps.items()), f"({len(frames)} views)")

@@ -7,7 +7,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use rewag_filter::{HeadingPrior, Initialization, SimilarityModel};
 use rewag_geo::{Enu, TileGrid};
-use rewag_localize::{Compass, FrameInput, LocalizerConfig};
+use rewag_localize::{Compass, FrameInput, LocalizerConfig, PAPER_PARTICLES};
 use rewag_net::Model;
 use rewag_world::{City, Condition, Drive};
 use std::path::PathBuf;
@@ -196,9 +196,11 @@ impl PriorArgs {
 /// Filter settings on the command line (the paper's values by default).
 #[derive(Args, Debug, Clone)]
 pub struct FilterArgs {
-    /// Number of particles.
-    #[arg(long, default_value_t = 30_000, value_parser = crate::args::count)]
-    pub particles: usize,
+    /// Number of particles (default 30,000, the paper's; 60,000 for a
+    /// heading-bins model without a trusted compass, which must find place
+    /// and heading together: docs/live-vehicle.md).
+    #[arg(long, value_parser = crate::args::count)]
+    pub particles: Option<usize>,
     /// σ of the Gaussian similarity model (relative to the best particle);
     /// by default the model's own (`rewag calibrate --write`), or else the
     /// paper's 0.1.
@@ -240,7 +242,7 @@ impl FilterArgs {
     /// compass) with these particles, σ and seed.
     pub fn new(particles: usize, similarity_sigma: Option<f64>, seed: u64) -> Self {
         Self {
-            particles,
+            particles: Some(particles),
             similarity_sigma,
             multinomial_every_step: false,
             tempering_ess: None,
@@ -250,6 +252,16 @@ impl FilterArgs {
             prior_heading_sigma: 30.0,
             heading_noise: 1.0,
         }
+    }
+}
+
+/// Says on stderr when the particle count, not given, defaulted to other
+/// than the paper's ([`Compass::default_particles`]).
+pub fn note_particles(given: Option<usize>, used: usize) {
+    if given.is_none() && used != PAPER_PARTICLES {
+        eprintln!(
+            "{used} particles: a heading-bins model without a trusted compass (--particles to change)"
+        );
     }
 }
 
@@ -264,6 +276,14 @@ pub fn similarity_sigma(asked: Option<f64>, model: Option<f64>) -> (f64, &'stati
 }
 
 impl FilterArgs {
+    /// `--particles`, or the default for `model`'s turns and the compass
+    /// ([`Compass::default_particles`]; north-up before a model loads).
+    pub fn particles_for(&self, model: Option<&Model>, drive: &DriveArgs) -> usize {
+        let turns = model.map_or(1, |m| m.config.turns());
+        self.particles
+            .unwrap_or_else(|| self.compass(drive.compass_sigma).default_particles(turns))
+    }
+
     /// How the compass is treated: absent with `--no-compass`, a
     /// likelihood when its noise `compass_sigma` (degrees) is above
     /// [`TRUSTED_COMPASS_DEG`], else trusted.
@@ -271,15 +291,17 @@ impl FilterArgs {
         Compass::of(self.no_compass, compass_sigma)
     }
 
-    /// The localizer's settings for a model carrying the σ `model_sigma`
-    /// (if any), checked: called with `None` before a database is built or
-    /// a model loaded, so that a bad flag is refused first. `drive` gives
-    /// the compass noise and the camera's mount yaw.
-    pub fn config(&self, model_sigma: Option<f64>, drive: &DriveArgs) -> Result<LocalizerConfig> {
-        crate::args::particles_fit(self.particles)?;
+    /// The localizer's settings for `model` (its σ and heading bins),
+    /// checked: called with `None` before a database is built or a model
+    /// loaded, so that a bad flag is refused first. `drive` gives the
+    /// compass noise and the camera's mount yaw.
+    pub fn config(&self, model: Option<&Model>, drive: &DriveArgs) -> Result<LocalizerConfig> {
+        let particles = self.particles_for(model, drive);
+        crate::args::particles_fit(particles)?;
         let compass = self.compass(drive.compass_sigma);
+        let model_sigma = model.and_then(|m| m.similarity_sigma);
         let mut config = LocalizerConfig::new(
-            self.particles,
+            particles,
             self.seed,
             similarity_sigma(self.similarity_sigma, model_sigma).0,
             compass,
@@ -313,7 +335,8 @@ impl FilterArgs {
     pub fn config_for(&self, model: &Model, drive: &DriveArgs) -> Result<LocalizerConfig> {
         let (sigma, from) = similarity_sigma(self.similarity_sigma, model.similarity_sigma);
         eprintln!("similarity σ = {sigma} ({from})");
-        let config = self.config(model.similarity_sigma, drive)?;
+        let config = self.config(Some(model), drive)?;
+        note_particles(self.particles, config.filter.particles);
         match config.compass {
             Compass::Trusted => {}
             Compass::Noisy { sigma } => eprintln!(

@@ -63,9 +63,8 @@ pub struct LocalizeArgs {
 
 /// The database `localize` was given, checked against the model. Per-particle
 /// headings converge far more often on overlapping tiles
-/// (docs/experiments/no-compass.md), and less often with the shipped
-/// heading-bins model than with the north-up one (docs/live-vehicle.md):
-/// say so.
+/// (docs/experiments/no-compass.md), and with a heading-bins model only on
+/// enough particles (docs/live-vehicle.md): say so.
 fn open_database(path: &Path, model: &Model, config: &LocalizerConfig) -> Result<Database> {
     let db = Database::open(path)?;
     db.check_model(model)?;
@@ -77,11 +76,12 @@ fn open_database(path: &Path, model: &Model, config: &LocalizerConfig) -> Result
             grid.tile_side() / 2.0
         );
     }
-    if config.compass.per_particle() && model.config.heading_bins > 0 {
+    let wanted = config.compass.default_particles(model.config.turns());
+    if config.compass.per_particle() && config.filter.particles < wanted {
         eprintln!(
-            "note: without a trusted compass, heading-bins models converge less often: the shipped \
-             one (16 heading bins) converged on 50 of 60 C-1-like drives on overlapping tiles, the \
-             north-up models/synthetic-small.safetensors on 59 of 60 (docs/live-vehicle.md)"
+            "note: without a trusted compass a heading-bins model must find place and heading \
+             together: the shipped one (16 heading bins) converged on 50 of 60 C-1-like drives on \
+             30,000 particles and 58 of 60 on {wanted} (the default; docs/live-vehicle.md)"
         );
     }
     Ok(db)

@@ -145,9 +145,10 @@ fn the_stream_gives_the_batch_estimates_and_survives_bad_lines() {
         batch.to_str().unwrap(),
     ]);
     ok(&batch_run);
-    // With a compass, the heading-bins model's no-compass note stays out.
+    // With a compass, the heading-bins model's no-compass note stays out
+    // (though 4,000 particles are fewer than it asks for without one).
     let notes = String::from_utf8_lossy(&batch_run.stderr);
-    assert!(!notes.contains("heading bins"), "{notes}");
+    assert!(!notes.contains("place and heading together"), "{notes}");
     let track = std::fs::read_to_string(batch.join("track.csv")).unwrap();
     let batch_en: Vec<(f64, f64)> = track
         .lines()
@@ -244,32 +245,44 @@ fn without_a_compass_a_seeded_drive_converges_and_finds_its_heading() {
         .concat(),
     ));
     let out = tmp.path().join("run");
-    let run = rewag(
-        &[
+    let localize = |out: &Path, frames: &str, particles: &[&str]| {
+        rewag(
             &[
-                "localize",
-                "--model",
-                &model(),
-                "--db",
-                db.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-                "--no-compass",
-                "--drive-seed",
-                "1004",
-                "--frames",
-                "150",
-                "--prior-offset",
-                "400,-300",
-                "--sigma",
-                "500",
-                "--particles",
-                "20000",
-            ][..],
-            &city,
-        ]
-        .concat(),
+                &[
+                    "localize",
+                    "--model",
+                    &model(),
+                    "--db",
+                    db.to_str().unwrap(),
+                    "--out",
+                    out.to_str().unwrap(),
+                    "--no-compass",
+                    "--drive-seed",
+                    "1004",
+                    "--frames",
+                    frames,
+                    "--prior-offset",
+                    "400,-300",
+                    "--sigma",
+                    "500",
+                ][..],
+                particles,
+                &city,
+            ]
+            .concat(),
+        )
+    };
+    // Not told how many, a heading-bins model without a compass runs on
+    // twice the paper's particles, and says so.
+    let short = localize(&tmp.path().join("short"), "3", &[]);
+    ok(&short);
+    let stderr = String::from_utf8_lossy(&short.stderr);
+    assert!(
+        stderr.contains("60000 particles: a heading-bins model")
+            && !stderr.contains("place and heading together"),
+        "{stderr}"
     );
+    let run = localize(&out, "150", &["--particles", "20000"]);
     ok(&run);
     // The plain grid converges less often without a compass: the run says so.
     let stderr = String::from_utf8_lossy(&run.stderr);
@@ -277,12 +290,12 @@ fn without_a_compass_a_seeded_drive_converges_and_finds_its_heading() {
         stderr.contains("build-db --tile-stride 30"),
         "no overlap note: {stderr}"
     );
-    // The shipped model has heading bins, which converge less often
-    // without a compass: the run says so and names the alternative.
+    // The shipped model has heading bins, which without a compass need
+    // more particles than the 20,000 given: the run says so.
     assert!(
-        stderr.contains("(16 heading bins) converged on")
-            && stderr.contains("models/synthetic-small.safetensors"),
-        "no heading-bins note: {stderr}"
+        stderr.contains("must find place and heading together")
+            && stderr.contains("58 of 60 on 60000"),
+        "no particles note: {stderr}"
     );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();

@@ -11,5 +11,7 @@ mod measurement;
 pub mod output;
 
 pub use localizer::LocalizeError;
-pub use localizer::{Compass, FrameInput, Localizer, LocalizerConfig, StepRecord, Timing};
+pub use localizer::{
+    Compass, FrameInput, Localizer, LocalizerConfig, StepRecord, Timing, PAPER_PARTICLES,
+};
 pub use measurement::{no_information, Buffers, TileMeasurement};

@@ -75,7 +75,26 @@ impl Compass {
     pub fn per_particle(&self) -> bool {
         !matches!(self, Self::Trusted)
     }
+
+    /// The particles a run uses unless told: the paper's
+    /// [`PAPER_PARTICLES`], or twice as many when each particle carries its
+    /// own heading and the database describes each tile in several turns
+    /// (`turns`, a heading-bins model). Such a model's score falls off
+    /// within 15–30° of the true heading, where a north-up model's barely
+    /// moves, so the filter must find place and heading together: 50 of 60
+    /// C-1-like drives converge on 30,000 particles, 58 on 60,000
+    /// (docs/experiments/no-compass.md).
+    pub fn default_particles(self, turns: usize) -> usize {
+        if self.per_particle() && turns > 1 {
+            2 * PAPER_PARTICLES
+        } else {
+            PAPER_PARTICLES
+        }
+    }
 }
+
+/// The paper's particle count (30,000).
+pub const PAPER_PARTICLES: usize = 30_000;
 
 impl LocalizerConfig {
     /// The paper's filter with these particles, seed and Gaussian

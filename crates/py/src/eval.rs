@@ -28,7 +28,7 @@ fn summary<'py>(py: Python<'py>, s: &RunSummary) -> PyResult<Bound<'py, PyDict>>
 /// `on_drive(arm, drive)` is called as each drive finishes; the GIL is
 /// released in between.
 #[pyfunction]
-#[pyo3(signature = (experiment, model, runs=3, out=PathBuf::from("out/eval"), particles=30_000, similarity_sigma=None, no_compass=false, compass_sigma=None, nopose_model=None, heading_model=None, no_pca_model=None, on_drive=None))]
+#[pyo3(signature = (experiment, model, runs=3, out=PathBuf::from("out/eval"), particles=None, similarity_sigma=None, no_compass=false, compass_sigma=None, nopose_model=None, heading_model=None, no_pca_model=None, on_drive=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
     py: Python<'py>,
@@ -36,7 +36,7 @@ pub fn run<'py>(
     model: &Model,
     runs: u64,
     out: PathBuf,
-    particles: usize,
+    particles: Option<usize>,
     similarity_sigma: Option<f64>,
     no_compass: bool,
     compass_sigma: Option<f64>,
@@ -49,6 +49,11 @@ pub fn run<'py>(
     if runs == 0 {
         return Err(PyValueError::new_err("runs must be at least 1"));
     }
+    // By default as the CLI's: 60,000 for a heading-bins model without a
+    // trusted compass, else 30,000.
+    let compass = rewag_localize::Compass::of(no_compass, compass_sigma);
+    let particles =
+        particles.unwrap_or_else(|| compass.default_particles(model.inner.config.turns()));
     let settings = Settings {
         out,
         runs,

@@ -40,14 +40,16 @@ impl Localizer {
     /// `compass`: `"trusted"` (the paper), `"none"`, or a noise in degrees
     /// (above 5° it is weighed as a likelihood, as `--compass-sigma`).
     /// `similarity_sigma`: by default the model's own, else 0.1.
+    /// `particles`: by default 30,000, or 60,000 for a heading-bins model
+    /// without a trusted compass (as the CLI's `--particles`).
     #[new]
-    #[pyo3(signature = (model, db, prior, particles=30_000, seed=1, compass=None, mount_yaw_deg=0.0, similarity_sigma=None, heading_noise_deg=1.0))]
+    #[pyo3(signature = (model, db, prior, particles=None, seed=1, compass=None, mount_yaw_deg=0.0, similarity_sigma=None, heading_noise_deg=1.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         model: &Model,
         db: &Database,
         prior: &Bound<'_, PyAny>,
-        particles: usize,
+        particles: Option<usize>,
         seed: u64,
         compass: Option<&Bound<'_, PyAny>>,
         mount_yaw_deg: f64,
@@ -110,6 +112,8 @@ impl Localizer {
         }
         // As the CLI's: without a trusted compass the particles carry their
         // own headings, drawn uniformly.
+        let particles =
+            particles.unwrap_or_else(|| compass.default_particles(db.inner.meta().turns));
         let config = LocalizerConfig::new(
             particles,
             seed,

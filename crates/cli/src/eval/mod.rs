@@ -67,9 +67,10 @@ pub struct EvalArgs {
     /// The model trained without Fancy PCA (for `fancy-pca`).
     #[arg(long)]
     no_pca_model: Option<PathBuf>,
-    /// Number of particles.
-    #[arg(long, default_value_t = 30_000)]
-    particles: usize,
+    /// Number of particles (default 30,000, the paper's; 60,000 without a
+    /// trusted compass for a heading-bins model, as `localize`).
+    #[arg(long, value_parser = crate::args::count)]
+    particles: Option<usize>,
     /// σ of the Gaussian similarity model, for every model; by default each
     /// model's own (`rewag calibrate --write`), or else the paper's 0.1.
     #[arg(long)]
@@ -168,11 +169,15 @@ impl Experiment {
 }
 
 impl EvalArgs {
-    fn settings(&self) -> Settings {
+    /// The runs' settings for a main model with `turns` turns per tile.
+    fn settings(&self, turns: usize) -> Settings {
+        let compass = rewag_localize::Compass::of(self.no_compass, self.compass_sigma);
         Settings {
             out: self.out.clone(),
             runs: self.runs.max(1),
-            particles: self.particles,
+            particles: self
+                .particles
+                .unwrap_or_else(|| compass.default_particles(turns)),
             similarity_sigma: self.similarity_sigma,
             calibrated_sigma_scale: self.calibrate_sigma.then_some(self.sigma_scale),
             tempering_ess: self.tempering_ess,
@@ -250,8 +255,9 @@ pub fn run(a: EvalArgs) -> Result<()> {
         "--sigma-scale must be a positive number, got {}",
         a.sigma_scale
     );
-    let settings = a.settings();
     let main = load_model(&model_or_default(&a.model, SHIPPED_MODEL))?;
+    let settings = a.settings(main.config.turns());
+    crate::flags::note_particles(a.particles, settings.particles);
     let Some(experiment) = a.experiment.localization() else {
         return retrieval::run(&a, &main, settings.tile_stride);
     };
