@@ -12,7 +12,9 @@
 //!
 //! `shortcut/per-particle-headings` and `whole-step/no-compass` are the
 //! same with a heading per particle (`--no-compass`): each particle's pose
-//! encoding takes its own sine and cosine.
+//! encoding takes its own sine and cosine. `…/default-particles` runs on
+//! the cloud `localize --no-compass` gives the model by default
+//! (`Compass::default_particles`: 60,000 for a heading-bins model).
 //!
 //! `reference/copy-particles` copies the particle state once: the memory
 //! floor the README's ratios are taken against.
@@ -184,6 +186,12 @@ fn bench_frame(c: &mut Criterion) {
     let mut loc_nc_half = Localizer::new(&model, &half_stride, &no_compass, prior.clone()).unwrap();
     group.bench_function("whole-step/no-compass/half-stride", |b| {
         b.iter(|| black_box(loc_nc_half.step(&frame_nc).unwrap()))
+    });
+    let mut wide = no_compass.clone();
+    wide.filter.particles = Compass::Absent.default_particles(model.config.turns());
+    let mut loc_wide = Localizer::new(&model, &half_stride, &wide, prior.clone()).unwrap();
+    group.bench_function("whole-step/no-compass/half-stride/default-particles", |b| {
+        b.iter(|| black_box(loc_wide.step(&frame_nc).unwrap()))
     });
     group.bench_function("reference/copy-particles", |b| {
         b.iter(|| black_box(particles.clone()))
