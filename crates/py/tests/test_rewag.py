@@ -227,6 +227,13 @@ def test_particles_and_headings_without_compass(model, city, db):
     assert e.heading is not None and 0.0 <= e.heading_spread <= 180.0
     with pytest.raises(ValueError, match="yaw_deg"):
         loc.step(img, odometry={"forward": 1.0, "left": 0.0})
+    # Not told how many, the heading-bins model without a compass gets the
+    # CLI's default cloud: twice the paper's 30,000; with one, the paper's.
+    assert model.heading_bins > 0
+    wide = rewag.Localizer(model, database, prior="uniform", compass="none")
+    assert wide.particles()["east"].shape == (60000,)
+    plain = rewag.Localizer(model, database, prior="uniform")
+    assert plain.particles()["east"].shape == (30000,)
 
 
 def _row(name, s):
