@@ -68,8 +68,9 @@ pub struct EvalArgs {
     #[arg(long)]
     no_pca_model: Option<PathBuf>,
     /// Number of particles (default 30,000, the paper's; 60,000 without a
-    /// trusted compass for a heading-bins model, as `localize`).
-    #[arg(long, value_parser = crate::args::count)]
+    /// trusted compass for a heading-bins model, as `localize`). Checked
+    /// by the experiments that run a filter, not by `retrieval`.
+    #[arg(long)]
     particles: Option<usize>,
     /// σ of the Gaussian similarity model, for every model; by default each
     /// model's own (`rewag calibrate --write`), or else the paper's 0.1.
