@@ -71,8 +71,9 @@ fn open_database(path: &Path, model: &Model, config: &LocalizerConfig) -> Result
     let grid = db.grid();
     if config.compass.per_particle() && grid.stride() >= grid.tile_side() {
         eprintln!(
-            "note: without a trusted compass, a database of overlapping tiles converges far more often \
-             (build-db --tile-stride {:.0}: 59 of 60 drives against 47 of 60; docs/live-vehicle.md)",
+            "note: without a trusted compass, a database of overlapping tiles converges more often \
+             (build-db --tile-stride {:.0}: 58 of 60 C-1-like drives against 54 with the shipped model, \
+             59 against 47 with the north-up one; docs/live-vehicle.md)",
             grid.tile_side() / 2.0
         );
     }
