@@ -125,11 +125,11 @@ pub struct Negatives {
     /// within its tile, as the particles of the true tile must be told apart.
     pub wrong_offset: bool,
     /// Also each positive tile seen at its true offset but a heading at
-    /// least [`crate::pairs::WRONG_HEADING_DEG`] off, for models whose pose input has the
-    /// heading: the pairs that teach it to tell headings apart, as the
-    /// particles of a filter without a compass must be
-    /// (docs/experiments/no-compass.md). With heading bins the tile is
-    /// the one turned for that heading, which each example then carries
+    /// least [`crate::pairs::WRONG_HEADING_DEG`] off, for models whose pose
+    /// input has the heading: the pairs that teach it to tell headings
+    /// apart, as the particles of a filter without a compass must be
+    /// (docs/experiments/no-compass.md). With heading bins the tile is the
+    /// one turned for that heading, which each example then carries
     /// ([`crate::pairs::TurnedTile`]).
     pub wrong_heading: bool,
     /// Score each tile-level negative (the hard one and the in-batch ones)
