@@ -346,8 +346,9 @@ pub fn example_at(
         cfg.ground_size[1],
     );
     let ground = cfg.ground_view(city, &cam, condition, rng);
-    let up = (tiles.heading_bins > 0)
-        .then(|| rewag_net::config::tile_pose(tiles.heading_bins, heading, 0.0, 0.0).up);
+    // The heading facing up in the turn nearest a heading.
+    let up_for = |h: f64| rewag_net::config::tile_pose(tiles.heading_bins, h, 0.0, 0.0).up;
+    let up = (tiles.heading_bins > 0).then(|| up_for(heading));
     let centre =
         |offset: [f64; 2]| Enu::new(position.x - offset[0] * t, position.y - offset[1] * t);
     let tile_at = |offset: [f64; 2]| tile_up(city, cfg, centre(offset), up);
@@ -369,7 +370,7 @@ pub fn example_at(
     };
     let turned = (tiles.turned && tiles.heading_bins > 0).then(|| {
         let heading = wrong_heading(heading, rng);
-        let up = rewag_net::config::tile_pose(tiles.heading_bins, heading, 0.0, 0.0).up;
+        let up = up_for(heading);
         TurnedTile {
             heading,
             up,

@@ -252,7 +252,7 @@ impl Plan {
         // With heading bins a wrong heading is scored against its own turn.
         let own_turn = turned && c.heading_bins > 0;
         assert!(
-            !own_turn || turned_tiles(batch).is_some(),
+            !own_turn || batch.iter().all(|e| e.turned.is_some()),
             "a heading-bins model's wrong-heading negatives need each example's turned tile (ExampleTiles::turned)"
         );
         let k = if negatives.best_offset && offset_aware {
@@ -292,17 +292,15 @@ impl Plan {
             if wrong {
                 poses.push(at(wrong_offset(e.positive_offset, rng)));
             }
-            let turned_target = if own_turn {
+            if own_turn {
                 let t = e.turned.as_ref().expect("checked above");
                 let o = e.positive_offset;
                 poses.push(c.encode_in(Some(t.up), t.heading, o[0], o[1]));
-                3 * b + a + i
-            } else {
-                if turned {
-                    poses.push(at_heading(wrong_heading(e.heading, rng), e.positive_offset));
-                }
-                i
-            };
+            } else if turned {
+                poses.push(at_heading(wrong_heading(e.heading, rng), e.positive_offset));
+            }
+            // The turned tile, or the positive itself at the wrong heading.
+            let turned_target = if own_turn { 3 * b + a + i } else { i };
             let tile_negatives = [2 * b + i]
                 .into_iter()
                 .chain((0..b).filter(|&j| j != i))
