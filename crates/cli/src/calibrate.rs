@@ -4,7 +4,6 @@
 use crate::db::load_model;
 use anyhow::{ensure, Context, Result};
 use clap::Args;
-use rewag_geo::TileGrid;
 use rewag_world::Condition;
 use std::path::PathBuf;
 
@@ -19,10 +18,15 @@ pub struct CalibrateArgs {
     /// Lighting of those frames: sunny, overcast or dusk.
     #[arg(long, default_value = "sunny")]
     condition: Condition,
+    /// Side of the tiles, metres, for a model file that does not record the
+    /// side it was trained on (default 60, the paper's).
+    #[arg(long, value_name = "METRES")]
+    tile_side: Option<f64>,
     /// Metres between tile centres of the databases it will be used with
-    /// (60: the paper's non-overlapping grid; 30: `build-db --tile-stride 30`).
-    #[arg(long, default_value_t = TileGrid::DEFAULT_TILE_SIDE)]
-    tile_stride: f64,
+    /// (default: as the model was trained, for the shipped one 60, the
+    /// paper's non-overlapping grid; 30: `build-db --tile-stride 30`).
+    #[arg(long, value_name = "METRES")]
+    tile_stride: Option<f64>,
     /// σ is this multiple of the measured noise. Consecutive frames see
     /// much the same scene, so their errors are not independent; 2 is the
     /// rule the README's evaluations use for every model.
@@ -45,12 +49,13 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
     );
     ensure!(a.views > 0, "--views must be at least 1");
     let mut model = load_model(&a.model)?;
+    let asked = (a.tile_side, a.tile_stride);
+    let tiling = rewag_eval::tiling_for(&model, asked.0, asked.1)?;
     eprintln!(
-        "measuring on {} views of the validation city (organic, seed 202), {}° FOV, {:?}, tiles every {} m …",
-        a.views, a.fov, a.condition, a.tile_stride
+        "measuring on {} views of the validation city (organic, seed 202), {}° FOV, {:?}, tiles of {} m every {} m …",
+        a.views, a.fov, a.condition, tiling.side, tiling.stride
     );
-    let noise =
-        rewag_eval::measurement_noise(&model, (a.fov, a.condition), a.tile_stride, a.views)?;
+    let noise = rewag_eval::measurement_noise(&model, (a.fov, a.condition), asked, a.views)?;
     ensure!(
         noise.is_finite() && noise > 0.0,
         "the measured noise is {noise}: the model ranks the true tile first on every view, \

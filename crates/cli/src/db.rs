@@ -111,13 +111,14 @@ pub fn run(a: BuildDbArgs) -> Result<()> {
     crate::args::writable_file(&a.out)?;
     let model = load_model(&a.model)?;
     let city = a.source.city.build()?;
-    let grid = a.source.grid(city.as_ref())?;
+    let grid = a.source.grid(city.as_ref(), model.tiling)?;
     let mut source = a.source.open(city.as_ref())?;
     eprintln!(
-        "build-db: {} × {} tiles of {} m from {}",
+        "build-db: {} × {} tiles of {} m every {} m from {}",
         grid.cols(),
         grid.rows(),
         grid.tile_side(),
+        grid.stride(),
         source.describe()
     );
     check_coverage(

@@ -91,11 +91,12 @@ pub fn run(a: DemoArgs) -> Result<()> {
         origin: None,
     })
     .context("building the demo city")?;
-    let grid = TileGrid::new(*city.area(), TileGrid::DEFAULT_TILE_SIDE)?;
+    let grid = TileGrid::with_tiling(*city.area(), model.tiling_or_paper())?;
     eprintln!(
-        "[1/3] database: {} × {} tiles of 60 m over a {} km grid city (seed {})",
+        "[1/3] database: {} × {} tiles of {} m over a {} km grid city (seed {})",
         grid.cols(),
         grid.rows(),
+        grid.tile_side(),
         a.size_km,
         a.seed
     );

@@ -1,6 +1,6 @@
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use rewag_geo::{Enu, LatLon, SearchArea, TileGrid};
+use rewag_geo::{Enu, LatLon, SearchArea, TileGrid, Tiling};
 use rewag_world::export::write_atomic;
 use serde_json::json;
 use std::path::PathBuf;
@@ -22,13 +22,14 @@ pub struct AreaArgs {
     /// Or a bounding box "SOUTH,WEST,NORTH,EAST" in degrees.
     #[arg(long, value_name = "S,W,N,E", allow_hyphen_values = true)]
     bbox: Option<String>,
-    /// Tile side in metres (the paper: ~60 m).
-    #[arg(long, default_value_t = TileGrid::DEFAULT_TILE_SIDE)]
-    tile_side: f64,
-    /// Distance between tile centres in metres (default: the tile side, no
-    /// overlap). Half the side makes neighbouring tiles overlap by half, so
-    /// every point is within a quarter tile of its tile's centre, at four
-    /// times the tiles.
+    /// Tile side in metres (default: the one the model was trained on, or
+    /// the paper's 60 m).
+    #[arg(long, value_name = "METRES")]
+    tile_side: Option<f64>,
+    /// Distance between tile centres in metres (default: the model's, or
+    /// the tile side, no overlap). Half the side makes neighbouring tiles
+    /// overlap by half, so every point is within a quarter tile of its
+    /// tile's centre, at four times the tiles.
     #[arg(long, value_name = "METRES")]
     tile_stride: Option<f64>,
 }
@@ -53,11 +54,11 @@ pub fn latlon(flag: &str, text: &str) -> Result<LatLon> {
 }
 
 impl AreaArgs {
-    pub fn tile_side(&self) -> f64 {
-        self.tile_side
-    }
-    pub fn tile_stride(&self) -> f64 {
-        self.tile_stride.unwrap_or(self.tile_side)
+    /// The tiles asked for, for a model trained on `trained` tiles (`None`:
+    /// a model file that does not say, or no model): [`Tiling::asked`].
+    pub fn tiling(&self, trained: Option<Tiling>) -> Result<Tiling> {
+        Tiling::asked(self.tile_side, self.tile_stride, trained)
+            .context("--tile-side / --tile-stride")
     }
 
     /// Whether an area was given at all.
@@ -65,7 +66,9 @@ impl AreaArgs {
         self.origin.is_some() || self.bbox.is_some()
     }
 
-    pub fn grid(&self) -> Result<TileGrid> {
+    /// The grid over the area given, of tiles for a model trained on
+    /// `trained` ([`Self::tiling`]).
+    pub fn grid(&self, trained: Option<Tiling>) -> Result<TileGrid> {
         let area = match (&self.origin, &self.bbox) {
             (_, Some(b)) => {
                 let [s, w, n, e] = numbers::<4>("bbox", b)?;
@@ -79,8 +82,7 @@ impl AreaArgs {
                 bail!("give the search area with --origin LAT,LON [--extent W,H] or --bbox S,W,N,E")
             }
         };
-        TileGrid::with_stride(area, self.tile_side, self.tile_stride())
-            .context("--tile-side / --tile-stride")
+        Ok(TileGrid::with_tiling(area, self.tiling(trained)?)?)
     }
 }
 
@@ -94,7 +96,7 @@ pub struct GridArgs {
 }
 
 pub fn run(args: GridArgs) -> Result<()> {
-    let grid = args.area.grid()?;
+    let grid = args.area.grid(None)?;
     let (sw, ne) = grid.bounds();
     let f = grid.frame();
     let corner = |p: Enu| f.to_latlon(p);
@@ -155,7 +157,7 @@ pub struct LocateArgs {
 }
 
 pub fn locate(args: LocateArgs) -> Result<()> {
-    let grid = args.area.grid()?;
+    let grid = args.area.grid(None)?;
     let p = latlon("point", &args.point)?;
     let enu = grid.frame().to_enu(p);
     println!("enu         {:.3} m east, {:.3} m north", enu.x, enu.y);

@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 pub use rewag_data::sources::CitySource;
 use rewag_data::sources::{GeoTiffSource, SatelliteSource, VigorTiles, XyzTiles};
-use rewag_geo::TileGrid;
+use rewag_geo::{TileGrid, Tiling};
 use rewag_world::{City, CityConfig, Style};
 use std::path::PathBuf;
 
@@ -60,18 +60,18 @@ pub struct SourceArgs {
 }
 
 impl SourceArgs {
-    /// The tile grid: the whole synthetic city, or the area given.
-    pub fn grid(&self, city: Option<&City>) -> Result<TileGrid> {
+    /// The tile grid for a model trained on `trained` tiles: the whole
+    /// synthetic city, or the area given.
+    pub fn grid(&self, city: Option<&City>, trained: Option<Tiling>) -> Result<TileGrid> {
         match city {
-            Some(c) if !self.area.given() => Ok(TileGrid::with_stride(
+            Some(c) if !self.area.given() => Ok(TileGrid::with_tiling(
                 *c.area(),
-                self.area.tile_side(),
-                self.area.tile_stride(),
+                self.area.tiling(trained)?,
             )?),
             Some(_) => bail!(
                 "a synthetic city's database covers the whole city: leave out --origin/--bbox"
             ),
-            None => self.area.grid(),
+            None => self.area.grid(trained),
         }
     }
 

@@ -48,6 +48,15 @@ pub enum DbError {
         model: String,
     },
     #[error(
+        "{path}: tiles of {tile_side} m, but the model was trained on tiles of {trained} m: \
+         its scores of them mean nothing; build the database on the model's side"
+    )]
+    OtherTileSide {
+        path: String,
+        tile_side: f64,
+        trained: f64,
+    },
+    #[error(
         "{path}: an interrupted build of another database is here \
          (it was for {found}); remove the folder or build that database"
     )]
@@ -304,7 +313,21 @@ impl Database {
                 model: hash,
             });
         }
-        Ok(())
+        check_tile_side(&self.path, self.grid(), model)
+    }
+}
+
+/// Refuses tiles of a side other than the one `model` was trained on (a
+/// model file that records none was trained on 60 m tiles, but says
+/// nothing, so any side passes).
+fn check_tile_side(path: &Path, grid: &TileGrid, model: &Model) -> Result<(), DbError> {
+    match model.tiling {
+        Some(t) if t.side != grid.tile_side() => Err(DbError::OtherTileSide {
+            path: path.display().to_string(),
+            tile_side: grid.tile_side(),
+            trained: t.side,
+        }),
+        _ => Ok(()),
     }
 }
 
@@ -366,6 +389,7 @@ pub fn build(
     options: BuildOptions,
     mut progress: impl FnMut(Progress),
 ) -> Result<Database, DbError> {
+    check_tile_side(path, &grid, model)?;
     let c = &model.config;
     let meta = DbMeta {
         version: VERSION,

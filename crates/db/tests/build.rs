@@ -7,7 +7,7 @@ use image::RgbImage;
 use rewag_data::sources::SatelliteSource;
 use rewag_data::DataError;
 use rewag_db::{build, BuildOptions, Database, DbError};
-use rewag_geo::{Enu, SearchArea, TileGrid, TileId};
+use rewag_geo::{Enu, SearchArea, TileGrid, TileId, Tiling};
 use rewag_net::{preprocess, Model, NetConfig};
 use rewag_world::{City, CityConfig, Condition, Style};
 
@@ -138,6 +138,35 @@ fn descriptors_are_the_models_on_the_sources_tiles() {
         }
         other => panic!("expected OtherModel, got {:?}", other.err()),
     }
+}
+
+#[test]
+fn tiles_of_a_side_the_model_was_not_trained_on_are_refused() {
+    let (city, grid, mut model) = setup();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db.safetensors");
+    let mut source = CityTiles::whole(&city);
+    model.tiling = Some(Tiling::new(120.0, 60.0).unwrap());
+    let err = build(&path, &model, &mut source, grid, OPTIONS, |_| {})
+        .err()
+        .unwrap();
+    assert!(
+        matches!(err, DbError::OtherTileSide { tile_side, trained, .. } if tile_side == 60.0 && trained == 120.0),
+        "{err}"
+    );
+    assert!(
+        !path.exists() && source.served == 0,
+        "refused before any tile"
+    );
+    // On its own side it builds, and opening checks the side again.
+    let wide = TileGrid::with_tiling(*grid.area(), model.tiling.unwrap()).unwrap();
+    let db = build(&path, &model, &mut source, wide, OPTIONS, |_| {}).unwrap();
+    assert!(db.check_model(&model).is_ok());
+    model.tiling = Some(Tiling::new(90.0, 60.0).unwrap());
+    assert!(matches!(
+        db.check_model(&model),
+        Err(DbError::OtherTileSide { trained, .. }) if trained == 90.0
+    ));
 }
 
 #[test]

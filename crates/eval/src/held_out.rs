@@ -2,9 +2,9 @@
 //! retrieval is measured (by default a 2 km organic city) and σ calibrated
 //! (the validation city).
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use rand::SeedableRng;
-use rewag_geo::{Enu, TileGrid};
+use rewag_geo::{Enu, TileGrid, Tiling};
 use rewag_net::Model;
 use rewag_train::eval::Recall;
 use rewag_world::{City, CityConfig, Condition, Style};
@@ -15,15 +15,15 @@ pub struct HeldOutCity {
 }
 
 impl HeldOutCity {
-    /// The city's 60 m tiles centred every `stride` metres.
-    pub fn new(seed: u64, style: Style, size: f64, stride: f64) -> Result<Self> {
+    /// The city's tiles as `tiling` lays them.
+    pub fn new(seed: u64, style: Style, size: f64, tiling: Tiling) -> Result<Self> {
         let city = City::new(CityConfig {
             seed,
             style,
             size,
             origin: None,
         })?;
-        let grid = TileGrid::with_stride(*city.area(), TileGrid::DEFAULT_TILE_SIDE, stride)?;
+        let grid = TileGrid::with_tiling(*city.area(), tiling)?;
         Ok(Self { city, grid })
     }
 
@@ -110,15 +110,21 @@ impl HeldOutCity {
 /// A model's measurement noise in similarity units: the RMS gap between
 /// the best tile's score and the true tile's at the true pose, over
 /// `views` road views of the validation city (organic, seed 202, 2 km; no
-/// test city) at `fov` and `condition`, on its tiles centred every
-/// `stride` metres — the stride of the database the σ will be used with.
+/// test city) at `fov` and `condition`, on the model's tiles centred every
+/// `stride` metres ([`tiling_for`]) — the tiles of the database the σ will
+/// be used with.
 pub fn measurement_noise(
     model: &Model,
     (fov, condition): (f64, Condition),
-    stride: f64,
+    (side, stride): (Option<f64>, Option<f64>),
     views: usize,
 ) -> Result<f64> {
-    let val = HeldOutCity::new(202, Style::Organic, 2000.0, stride)?;
+    let val = HeldOutCity::new(
+        202,
+        Style::Organic,
+        2000.0,
+        tiling_for(model, side, stride)?,
+    )?;
     let tiles = val.tiles(model);
     Ok(val
         .recall(
@@ -129,4 +135,11 @@ pub fn measurement_noise(
             202,
         )
         .gap)
+}
+
+/// The tiles `model` is measured and localizes on: its own side (the one it
+/// was trained on; `side` only for a model file that does not say),
+/// centred every `stride` metres or as it was trained ([`Tiling::asked`]).
+pub fn tiling_for(model: &Model, side: Option<f64>, stride: Option<f64>) -> Result<Tiling> {
+    Tiling::asked(side, stride, model.tiling).context("the tile side / tile stride")
 }

@@ -23,7 +23,7 @@ mod held_out;
 mod stats;
 
 pub use drive::{DriveSpec, DEFAULT_COMPASS_DEG};
-pub use held_out::{measurement_noise, HeldOutCity};
+pub use held_out::{measurement_noise, tiling_for, HeldOutCity};
 pub use stats::{mean_of, wilson_interval, HeadingErrors};
 
 /// One experimental setting: a city, a camera, a drive length and a prior.
@@ -226,8 +226,12 @@ pub struct Settings {
     /// the validation city ([`measurement_noise`]).
     pub calibrated_sigma_scale: Option<f64>,
     pub tempering_ess: Option<f64>,
-    /// Distance between tile centres of the databases, metres.
-    pub tile_stride: f64,
+    /// Side of the databases' tiles, metres, for a model file that does not
+    /// record its own (`None`: the paper's 60 m; see [`tiling_for`]).
+    pub tile_side: Option<f64>,
+    /// Distance between tile centres of the databases, metres (`None`: as
+    /// each model was trained).
+    pub tile_stride: Option<f64>,
     pub no_compass: bool,
     /// The drives' simulated compass noise, degrees (default 3.6); above
     /// [`Compass::TRUSTED_DEG`] weighed as a likelihood.
@@ -245,7 +249,8 @@ impl Default for Settings {
             similarity_sigma: None,
             calibrated_sigma_scale: None,
             tempering_ess: None,
-            tile_stride: TileGrid::DEFAULT_TILE_SIDE,
+            tile_side: None,
+            tile_stride: None,
             no_compass: false,
             compass_sigma: None,
             heading_noise: 1.0,
@@ -351,13 +356,20 @@ impl Settings {
         Ok(config)
     }
 
+    /// The tile side and stride asked for `model`: the side only for a
+    /// model file that does not record its own.
+    pub fn tiling_asked(&self, model: &Model) -> (Option<f64>, Option<f64>) {
+        let side = self.tile_side.filter(|_| model.tiling.is_none());
+        (side, self.tile_stride)
+    }
+
     /// The σ `model` runs `scenario` with, and where it came from.
     pub fn sigma(&self, model: &Model, scenario: &Scenario) -> Result<(f64, String)> {
         if let Some(scale) = self.calibrated_sigma_scale {
             let noise = measurement_noise(
                 model,
                 (scenario.fov, scenario.condition),
-                self.tile_stride,
+                self.tiling_asked(model),
                 500,
             )?;
             return Ok((
@@ -384,13 +396,13 @@ impl Settings {
         progress: impl FnMut(Progress),
     ) -> Result<(Database, Option<PathBuf>)> {
         let c = city.config();
-        let side = TileGrid::DEFAULT_TILE_SIDE;
-        let grid = TileGrid::with_stride(*city.area(), side, self.tile_stride)
-            .context("the tile stride")?;
-        let stride = if self.tile_stride == side {
+        let (side, stride) = self.tiling_asked(model);
+        let tiling = tiling_for(model, side, stride)?;
+        let grid = TileGrid::with_tiling(*city.area(), tiling)?;
+        let stride = if tiling.stride == tiling.side {
             String::new()
         } else {
-            format!("-stride{}", self.tile_stride)
+            format!("-stride{}", tiling.stride)
         };
         let path = self.out.join(format!(
             "{:?}-{}-{}-{}{stride}.db.safetensors",

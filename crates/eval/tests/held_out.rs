@@ -1,12 +1,13 @@
 //! The views retrieval is measured on: drive frames look along their road.
 
 use rewag_eval::HeldOutCity;
+use rewag_geo::Tiling;
 use rewag_train::pairs::on_road;
 use rewag_world::Style;
 
 #[test]
 fn drive_views_stand_on_the_road_and_look_along_it() {
-    let test = HeldOutCity::new(31, Style::Grid, 1200.0, 60.0).unwrap();
+    let test = HeldOutCity::new(31, Style::Grid, 1200.0, Tiling::PAPER).unwrap();
     // More than one drive's 200 frames: the second drive fills the rest.
     let poses = test.drive_poses(250).unwrap();
     assert_eq!(poses.len(), 250);
@@ -42,7 +43,7 @@ fn views_near_a_tile_edge_are_counted_apart() {
     use rewag_net::{Model, NetConfig};
     let model = Model::new(NetConfig::tiny(), &Device::flex(), 5).unwrap();
     let setting = (90.0, rewag_world::Condition::Sunny, 3);
-    let on_60 = HeldOutCity::new(31, Style::Grid, 600.0, 60.0).unwrap();
+    let on_60 = HeldOutCity::new(31, Style::Grid, 600.0, Tiling::PAPER).unwrap();
     // One view at a tile's centre, one 0.45 tile east of another's, one
     // 0.42 tile south of a third's: two of three near their tile's edge.
     let centre = |test: &HeldOutCity, k: usize| test.grid.centre(test.grid.tile(k).unwrap());
@@ -61,7 +62,7 @@ fn views_near_a_tile_edge_are_counted_apart() {
     assert!(b == 0.0 || b == 0.5 || b == 1.0, "{r:?}");
     // On tiles every 30 m the nearest centre is within a quarter tile: the
     // same poses are near no edge.
-    let on_30 = HeldOutCity::new(31, Style::Grid, 600.0, 30.0).unwrap();
+    let on_30 = HeldOutCity::new(31, Style::Grid, 600.0, Tiling::new(60.0, 30.0).unwrap()).unwrap();
     let r = on_30.recall_at(&model, &on_30.tiles(&model), &at(&on_60), setting);
     assert_eq!(
         (r.queries, r.near_edge, r.bottom_half_near_edge),

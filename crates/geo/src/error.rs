@@ -26,4 +26,6 @@ pub enum GeoError {
     GridTooLarge { cols: u64, rows: u64, max: u64 },
     #[error("tile stride {stride} m exceeds the tile side {side} m: the tiles would leave gaps")]
     Stride { stride: f64, side: f64 },
+    #[error("tiles of {asked} m: the model was trained on tiles of {trained} m, and its scores of tiles of another side mean nothing (leave the tile side out)")]
+    OtherTileSide { asked: f64, trained: f64 },
 }

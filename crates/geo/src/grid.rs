@@ -171,6 +171,61 @@ pub struct TileGrid {
     rows: u32,
 }
 
+/// How a grid's tiles lie: each shows a square of `side` metres and their
+/// centres are `stride` metres apart. A stride below the side makes
+/// neighbouring tiles overlap, either so that every point is nearer its
+/// tile's centre (`--tile-stride 30`) or so that each tile shows the ground
+/// around its cell (a model trained on 120 m tiles of a 60 m grid).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Tiling {
+    pub side: f64,
+    pub stride: f64,
+}
+
+impl Tiling {
+    /// The paper's database: 60 m tiles, side by side.
+    pub const PAPER: Tiling = Tiling {
+        side: TileGrid::DEFAULT_TILE_SIDE,
+        stride: TileGrid::DEFAULT_TILE_SIDE,
+    };
+
+    /// Refuses a side or stride that is not a positive number, and a stride
+    /// above the side (the tiles would leave gaps).
+    pub fn new(side: f64, stride: f64) -> Result<Self, GeoError> {
+        let (side, stride) = (
+            positive("tile side", side)?,
+            positive("tile stride", stride)?,
+        );
+        if stride > side {
+            return Err(GeoError::Stride { stride, side });
+        }
+        Ok(Self { side, stride })
+    }
+
+    /// The tiling asked for (a side and a stride, each optional) for a
+    /// model trained on `trained` tiles (`None`: a model file that does not
+    /// say). Unasked, the side is the model's (else the paper's) and the
+    /// stride the model's (else the side). A side other than the model's is
+    /// refused: its pixels would mean another scale.
+    pub fn asked(
+        side: Option<f64>,
+        stride: Option<f64>,
+        trained: Option<Tiling>,
+    ) -> Result<Self, GeoError> {
+        if let (Some(asked), Some(t)) = (side, trained) {
+            if asked != t.side {
+                return Err(GeoError::OtherTileSide {
+                    asked,
+                    trained: t.side,
+                });
+            }
+        }
+        let side = side.unwrap_or(trained.unwrap_or(Self::PAPER).side);
+        let stride = stride.unwrap_or(trained.map_or(side, |t| t.stride));
+        Self::new(side, stride)
+    }
+}
+
 /// The most tiles a grid may hold (so that a tile index fits in `u32`).
 pub const MAX_TILES: u64 = 1 << 31;
 
@@ -183,15 +238,24 @@ impl TileGrid {
         Self::with_stride(area, tile_side, tile_side)
     }
 
+    /// The tiles of `tiling` over `area`.
+    pub fn with_tiling(area: SearchArea, tiling: Tiling) -> Result<Self, GeoError> {
+        Self::with_stride(area, tiling.side, tiling.stride)
+    }
+
+    /// How this grid's tiles lie.
+    pub fn tiling(&self) -> Tiling {
+        Tiling {
+            side: self.tile_side,
+            stride: self.stride(),
+        }
+    }
+
     /// Tiles of side `tile_side` centred every `stride` metres; a stride
     /// below the side makes them overlap. The stride may not exceed the
     /// side (the tiles would leave gaps).
     pub fn with_stride(area: SearchArea, tile_side: f64, stride: f64) -> Result<Self, GeoError> {
-        let side = positive("tile side", tile_side)?;
-        let t = positive("tile stride", stride)?;
-        if t > side {
-            return Err(GeoError::Stride { stride, side });
-        }
+        let Tiling { side, stride: t } = Tiling::new(tile_side, stride)?;
         // A hair of tolerance so that 1200 m / 60 m is 20 tiles, not 21.
         let count = |len: f64| ((len / t) - 1e-9).ceil().max(1.0) as u64;
         let (cols, rows) = (count(area.width), count(area.height));
@@ -418,6 +482,43 @@ mod tests {
             TileGrid::with_stride(a, 60.0, 61.0),
             Err(GeoError::Stride { .. })
         ));
+    }
+
+    #[test]
+    fn a_tiling_asked_for_defaults_to_the_models_and_refuses_another_side() {
+        let wide = Tiling::new(120.0, 60.0).unwrap();
+        let ask = |side, stride, trained| Tiling::asked(side, stride, trained);
+        // Nothing asked: the model's, else the paper's.
+        assert_eq!(ask(None, None, Some(wide)).unwrap(), wide);
+        assert_eq!(ask(None, None, None).unwrap(), Tiling::PAPER);
+        // The stride is the user's; the side only where the model is silent.
+        assert_eq!(
+            ask(None, Some(30.0), Some(wide)).unwrap(),
+            Tiling::new(120.0, 30.0).unwrap()
+        );
+        assert_eq!(
+            ask(Some(90.0), None, None).unwrap(),
+            Tiling::new(90.0, 90.0).unwrap()
+        );
+        assert_eq!(ask(Some(120.0), None, Some(wide)).unwrap(), wide);
+        assert!(matches!(
+            ask(Some(60.0), None, Some(wide)),
+            Err(GeoError::OtherTileSide { asked, trained }) if asked == 60.0 && trained == 120.0
+        ));
+        // Gaps and non-numbers are refused.
+        assert!(matches!(
+            ask(None, Some(150.0), Some(wide)),
+            Err(GeoError::Stride { .. })
+        ));
+        assert!(matches!(
+            Tiling::new(f64::NAN, 60.0),
+            Err(GeoError::Length { .. })
+        ));
+        // A grid of a tiling gives it back.
+        let o = LatLon::new(42.36, -71.06).unwrap();
+        let area = SearchArea::around(o, 600.0, 300.0).unwrap();
+        let g = TileGrid::with_tiling(area, wide).unwrap();
+        assert_eq!((g.tiling(), g.cols(), g.rows()), (wide, 10, 5));
     }
 
     #[test]

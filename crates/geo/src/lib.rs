@@ -37,6 +37,6 @@ mod odometry;
 mod wgs84;
 
 pub use error::GeoError;
-pub use grid::{Offset, SearchArea, TileGrid, TileId, TileLocation};
+pub use grid::{Offset, SearchArea, TileGrid, TileId, TileLocation, Tiling};
 pub use odometry::{Odometry, VehicleMotion};
 pub use wgs84::{Ecef, Enu, LatLon, LocalFrame};

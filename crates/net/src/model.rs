@@ -5,6 +5,7 @@ use crate::shortcut::PoseBasis;
 use crate::weights::{NamedTensors, WeightError};
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
+use rewag_geo::Tiling;
 use std::path::Path;
 
 /// The two branches (weights not shared, as in VIGOR/SAFA).
@@ -27,6 +28,13 @@ pub struct Model {
     /// not part of them, so outside the content hash — calibrating a model
     /// leaves its databases valid.
     pub similarity_sigma: Option<f64>,
+    /// The tiles it was trained on: their side (the ground each image
+    /// shows) and the grid of centres its positives were drawn for. A
+    /// database must be built on the same side, or its pixels mean
+    /// another scale. Absent in files written before it was recorded
+    /// (they were all trained on [`Tiling::PAPER`]). Outside the content
+    /// hash, as σ is.
+    pub tiling: Option<Tiling>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -47,6 +55,13 @@ pub enum ModelError {
     },
     #[error("{path}: `{SIGMA_KEY}` is {value:?}, not a positive number")]
     BadSigma { path: String, value: String },
+    #[error("{path}: `{TILE_SIDE_KEY}` / `{TILE_STRIDE_KEY}` are {side:?} / {stride:?}: {why}")]
+    BadTiling {
+        path: String,
+        side: Option<String>,
+        stride: Option<String>,
+        why: String,
+    },
     #[error(
         "{path}: content hash {found} differs from the recorded {recorded}: the file is damaged"
     )]
@@ -67,6 +82,8 @@ pub struct GroundFrame {
 const CONFIG_KEY: &str = "rewag.config";
 const HASH_KEY: &str = "rewag.hash";
 const SIGMA_KEY: &str = "rewag.similarity_sigma";
+const TILE_SIDE_KEY: &str = "rewag.tile_side";
+const TILE_STRIDE_KEY: &str = "rewag.tile_stride";
 
 fn flat<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()
@@ -105,6 +122,7 @@ impl Model {
             net,
             device: device.clone(),
             similarity_sigma: None,
+            tiling: None,
         })
     }
 
@@ -238,8 +256,14 @@ impl Model {
             .content_hash(&serde_json::to_string(&self.config).expect("config serializes"))
     }
 
+    /// The tiles its databases are made of: the recorded tiling, or the
+    /// paper's for a file that records none.
+    pub fn tiling_or_paper(&self) -> Tiling {
+        self.tiling.unwrap_or(Tiling::PAPER)
+    }
+
     /// Saves as safetensors with the architecture, the hash and (when
-    /// measured) the similarity σ in the metadata.
+    /// known) the similarity σ and the tiling in the metadata.
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
         let mut t = self.tensors();
         let config = serde_json::to_string(&self.config).expect("config serializes");
@@ -248,6 +272,12 @@ impl Model {
         t.metadata.insert(HASH_KEY.into(), hash);
         if let Some(sigma) = self.similarity_sigma {
             t.metadata.insert(SIGMA_KEY.into(), sigma.to_string());
+        }
+        if let Some(tiling) = self.tiling {
+            t.metadata
+                .insert(TILE_SIDE_KEY.into(), tiling.side.to_string());
+            t.metadata
+                .insert(TILE_STRIDE_KEY.into(), tiling.stride.to_string());
         }
         Ok(t.write(path)?)
     }
@@ -299,8 +329,10 @@ impl Model {
                 }
             },
         };
+        let tiling = read_tiling(&p, &t.metadata)?;
         let mut model = Self::new(config, device, 0)?;
         model.similarity_sigma = similarity_sigma;
+        model.tiling = tiling;
         model.net.sat_backbone.load("sat.", &t, device)?;
         model.net.ground_backbone.load("ground.", &t, device)?;
         model.net.sat_head.load("sat.head.", &t, device)?;
@@ -322,5 +354,29 @@ impl Model {
         let d = self.config.pose.dim().max(1);
         let flat: Vec<f32> = poses.iter().flat_map(|u| u[..d].iter().copied()).collect();
         Tensor::from_data(TensorData::new(flat, [poses.len(), d]), &self.device)
+    }
+}
+
+/// The tiling a file records: both keys or neither.
+fn read_tiling(
+    path: &str,
+    metadata: &std::collections::BTreeMap<String, String>,
+) -> Result<Option<Tiling>, ModelError> {
+    let (side, stride) = (metadata.get(TILE_SIDE_KEY), metadata.get(TILE_STRIDE_KEY));
+    let bad = |why: String| ModelError::BadTiling {
+        path: path.to_string(),
+        side: side.cloned(),
+        stride: stride.cloned(),
+        why,
+    };
+    match (side, stride) {
+        (None, None) => Ok(None),
+        (Some(a), Some(b)) => {
+            let number = |v: &String| v.parse::<f64>().map_err(|e| bad(e.to_string()));
+            Tiling::new(number(a)?, number(b)?)
+                .map(Some)
+                .map_err(|e| bad(e.to_string()))
+        }
+        _ => Err(bad("a file records both or neither".into())),
     }
 }

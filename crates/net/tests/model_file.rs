@@ -3,6 +3,7 @@
 use burn::tensor::Device;
 mod common;
 use common::noise;
+use rewag_geo::Tiling;
 use rewag_net::{Model, ModelError, NetConfig, PoseEncoding};
 
 fn small() -> NetConfig {
@@ -104,6 +105,51 @@ fn a_measured_similarity_sigma_travels_with_the_model_outside_its_hash() {
         assert!(
             err.contains("bad.safetensors") && err.contains("rewag.similarity_sigma"),
             "{value}: {err}"
+        );
+    }
+}
+
+#[test]
+fn the_tiling_travels_with_the_model_and_a_half_or_bad_one_is_refused() {
+    let device = Device::flex();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("wide.safetensors");
+    let mut model = Model::new(small(), &device, 4).unwrap();
+    let unrecorded = model.hash();
+    assert_eq!(model.tiling_or_paper(), Tiling::PAPER);
+    let wide = Tiling::new(120.0, 60.0).unwrap();
+    model.tiling = Some(wide);
+    model.save(&path).unwrap();
+    let back = Model::load(&path, None, &device).unwrap();
+    assert_eq!(back.tiling, Some(wide));
+    assert_eq!(back.hash(), unrecorded, "the tiling is outside the hash");
+
+    let cases: [(&[(&str, &str)], &str); 4] = [
+        (&[("rewag.tile_stride", "")], "both or neither"),
+        (&[("rewag.tile_side", "wide")], "invalid float"),
+        (&[("rewag.tile_stride", "150")], "exceeds"),
+        (
+            &[("rewag.tile_side", "-60"), ("rewag.tile_stride", "-60")],
+            "positive",
+        ),
+    ];
+    for (edits, says) in cases {
+        let mut t = rewag_net::weights::NamedTensors::read(&path).unwrap();
+        for (key, value) in edits {
+            if value.is_empty() {
+                t.metadata.remove(*key);
+            } else {
+                t.metadata.insert(key.to_string(), value.to_string());
+            }
+        }
+        let bad = dir.path().join("bad.safetensors");
+        t.write(&bad).unwrap();
+        let err = Model::load(&bad, None, &device).unwrap_err().to_string();
+        assert!(
+            err.contains("bad.safetensors")
+                && err.contains("rewag.tile_side")
+                && err.contains(says),
+            "{edits:?}: {err}"
         );
     }
 }

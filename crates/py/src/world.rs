@@ -181,10 +181,11 @@ impl City {
     }
 }
 
-/// Builds the database of every 60 m tile of `city` with `model` into
-/// `out` (resuming an interrupted build), calling `progress(done, total)`
-/// after each batch; the GIL is released while tiles are computed.
-/// `tile_stride` (metres, default the tile side) as `build-db
+/// Builds the database of every tile of `city` with `model` into `out`
+/// (resuming an interrupted build), calling `progress(done, total)` after
+/// each batch; the GIL is released while tiles are computed. The tiles are
+/// the side the model was trained on (60 m for the shipped one);
+/// `tile_stride` (metres, default as the model was trained) as `build-db
 /// --tile-stride`: 30 makes the tiles overlap, which localization without
 /// a compass wants.
 #[pyfunction]
@@ -201,8 +202,9 @@ pub fn build_db(
     if batch == 0 {
         return Err(PyValueError::new_err("batch must be at least 1"));
     }
-    let side = TileGrid::DEFAULT_TILE_SIDE;
-    let grid = TileGrid::with_stride(*city.inner.area(), side, tile_stride.unwrap_or(side))
+    let tiling = rewag_eval::tiling_for(&model.inner, None, tile_stride)
+        .map_err(|e| PyValueError::new_err(format!("tile_stride: {e:#}")))?;
+    let grid = TileGrid::with_tiling(*city.inner.area(), tiling)
         .map_err(|e| PyValueError::new_err(format!("tile_stride: {e}")))?;
     let (m, c) = (&model.inner, &city.inner);
     let options = rewag_db::BuildOptions {

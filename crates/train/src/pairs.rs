@@ -8,7 +8,7 @@
 
 use image::RgbImage;
 use rand::Rng;
-use rewag_geo::Enu;
+use rewag_geo::{Enu, Tiling};
 use rewag_world::layout::Surface;
 use rewag_world::{Camera, City, Condition};
 use serde::{Deserialize, Serialize};
@@ -48,6 +48,17 @@ pub struct PairConfig {
     /// serialized config at ¼.)
     #[serde(skip_serializing_if = "is_quarter")]
     pub positive_reach: f64,
+    /// The distance between tile centres of the databases the model is
+    /// for, metres, when tiles are wider than their cells: 120 m tiles
+    /// every 60 m show each cell and 30 m around it, so a camera at its
+    /// cell's edge looking out still sees its own tile
+    /// (docs/experiments/tile-context.md). `positive_reach` must then be
+    /// `tile_stride / (2 × tile_side)`, the reach of a database's nearest
+    /// centre. Recorded in the model file with the side, so `build-db`,
+    /// `eval` and `calibrate` use the same tiles. Without it, the tile side.
+    /// (Left out of the serialized config when absent.)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tile_stride: Option<f64>,
 }
 
 /// The default positive reach (a quarter tile).
@@ -115,11 +126,18 @@ impl Default for PairConfig {
             conditions: vec![Condition::Sunny],
             sun: None,
             positive_reach: QUARTER,
+            tile_stride: None,
         }
     }
 }
 
 impl PairConfig {
+    /// The tiles the examples are drawn for: `tile_side` wide, centred
+    /// every `tile_stride` (or side by side).
+    pub fn tiling(&self) -> Result<Tiling, rewag_geo::GeoError> {
+        Tiling::new(self.tile_side, self.tile_stride.unwrap_or(self.tile_side))
+    }
+
     /// One view's FOV: `fov_deg`, or drawn from the range when one is set
     /// (no draw otherwise, so a fixed-FOV recipe's batches do not change).
     pub fn fov(&self, rng: &mut impl Rng) -> f64 {

@@ -15,7 +15,7 @@ use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::Device;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
-use rewag_geo::{Enu, SearchArea, TileGrid};
+use rewag_geo::{Enu, SearchArea, TileGrid, Tiling};
 use rewag_net::{ConvInit, Model, NetConfig};
 use rewag_world::{City, CityConfig, Condition, Style};
 use serde::{Deserialize, Serialize};
@@ -341,7 +341,7 @@ impl ExampleSource {
 }
 
 /// A square validation grid of `side` metres centred in the city.
-pub fn validation_grid(city: &City, side: f64, tile: f64) -> TileGrid {
+pub fn validation_grid(city: &City, side: f64, tiling: Tiling) -> TileGrid {
     let area = SearchArea::in_frame(
         *city.frame(),
         Enu::new(-side / 2.0, -side / 2.0),
@@ -349,7 +349,7 @@ pub fn validation_grid(city: &City, side: f64, tile: f64) -> TileGrid {
         side,
     )
     .expect("positive size");
-    TileGrid::new(area, tile).expect("grid")
+    TileGrid::with_tiling(area, tiling).expect("grid")
 }
 
 /// The optimizer every run uses (Adam, burn's defaults).
@@ -367,11 +367,13 @@ pub fn inference_copy(model: &Model) -> Model {
         net: model.net.valid(),
         device: Device::flex(),
         similarity_sigma: model.similarity_sigma,
+        tiling: model.tiling,
     }
 }
 
 fn validate(model: &Model, cfg: &TrainConfig, val: &City) -> Recall {
-    let grid = validation_grid(val, cfg.validation_area, cfg.pairs.tile_side);
+    let tiling = cfg.pairs.tiling().expect("checked when training starts");
+    let grid = validation_grid(val, cfg.validation_area, tiling);
     let plain = inference_copy(model);
     let tiles = tile_descriptors(&plain, val, &grid, cfg.pairs.tile_px, 32);
     let mut rng = Pcg64Mcg::seed_from_u64(cfg.seed ^ 0x5eed);
@@ -456,6 +458,19 @@ pub fn train(
         return Err(TrainError::Config(format!(
             "pairs.positive_reach must be in (0, 0.5] (a fraction of the tile side; beyond ½ the tile would not hold the pose), got {reach}"
         )));
+    }
+    let tiling = cfg
+        .pairs
+        .tiling()
+        .map_err(|e| TrainError::Config(format!("pairs.tile_side / pairs.tile_stride: {e}")))?;
+    if cfg.pairs.tile_stride.is_some() {
+        let want = tiling.stride / (2.0 * tiling.side);
+        if (reach - want).abs() > 1e-3 {
+            return Err(TrainError::Config(format!(
+                "with pairs.tile_stride = {} m, pairs.positive_reach must be tile_stride / (2 × tile_side) = {want:.4} (a database's nearest tile centre is within half a stride of the pose), got {reach}",
+                tiling.stride
+            )));
+        }
     }
     cfg.photometric.validate().map_err(TrainError::Config)?;
     if let Some(sun) = &cfg.pairs.sun {
@@ -559,7 +574,12 @@ pub fn train(
             })
         })?;
     }
-    inference_copy(&model).save(&cfg.out)?;
+    let mut trained = inference_copy(&model);
+    // The synthetic cities' tiles are the config's; VIGOR's are its own.
+    if matches!(source, ExampleSource::Cities(_)) {
+        trained.tiling = cfg.pairs.tiling().ok();
+    }
+    trained.save(&cfg.out)?;
     report(Event::Saved {
         path: cfg.out.clone(),
     });

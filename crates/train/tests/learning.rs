@@ -20,7 +20,7 @@ use rewag_world::{City, CityConfig, Condition, Style};
 
 fn measure(model: &Model, cfg: &TrainConfig) -> Recall {
     let city = City::new(cfg.validation_city).unwrap();
-    let grid = validation_grid(&city, cfg.validation_area, cfg.pairs.tile_side);
+    let grid = validation_grid(&city, cfg.validation_area, cfg.pairs.tiling().unwrap());
     let tiles = tile_descriptors(model, &city, &grid, cfg.pairs.tile_px, 50);
     recall(
         model,

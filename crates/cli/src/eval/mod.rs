@@ -8,7 +8,6 @@ use crate::demo::{default_model, SHIPPED_MODEL};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use rewag_eval::{mean_of, wilson_interval, ArmResult, Event, HeadingErrors, Models, Settings};
-use rewag_geo::TileGrid;
 use rewag_localize::output;
 use rewag_world::{Condition, Style};
 use std::path::PathBuf;
@@ -128,10 +127,16 @@ pub struct EvalArgs {
         default_value = "sunny,overcast"
     )]
     retrieval_condition: Vec<Condition>,
+    /// Side of the tiles, metres, for model files that do not record the
+    /// side they were trained on (default 60, the paper's); a model that
+    /// records one always gets its own.
+    #[arg(long, value_name = "METRES")]
+    tile_side: Option<f64>,
     /// Distance between tile centres, metres, of the localization database
     /// and of the grids σ is calibrated and retrieval measured on (default:
-    /// the 60 m tile side, the paper's non-overlapping grid; 30 keeps every
-    /// particle within a quarter tile of its tile's centre).
+    /// as the model was trained; for the shipped one the 60 m tile side,
+    /// the paper's non-overlapping grid; 30 keeps every particle within a
+    /// quarter tile of its tile's centre).
     #[arg(long, value_name = "METRES")]
     tile_stride: Option<f64>,
     /// Localize without a compass (vehicle-frame odometry, a heading per
@@ -182,7 +187,8 @@ impl EvalArgs {
             similarity_sigma: self.similarity_sigma,
             calibrated_sigma_scale: self.calibrate_sigma.then_some(self.sigma_scale),
             tempering_ess: self.tempering_ess,
-            tile_stride: self.tile_stride.unwrap_or(TileGrid::DEFAULT_TILE_SIDE),
+            tile_side: self.tile_side,
+            tile_stride: self.tile_stride,
             no_compass: self.no_compass,
             compass_sigma: self.compass_sigma,
             heading_noise: self.heading_noise,
@@ -260,7 +266,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let settings = a.settings(main.config.turns());
     crate::flags::note_particles(a.particles, settings.particles);
     let Some(experiment) = a.experiment.localization() else {
-        return retrieval::run(&a, &main, settings.tile_stride);
+        return retrieval::run(&a, &main, &settings);
     };
     // Bad filter settings are refused before any model loads or database
     // is built; then every model the experiment needs loads before the

@@ -5,7 +5,7 @@
 use super::{model_or_default, EvalArgs, RetrievalViews};
 use crate::db::load_model;
 use anyhow::{Context, Result};
-use rewag_eval::HeldOutCity;
+use rewag_eval::{HeldOutCity, Settings};
 use rewag_localize::figures::{self, retrieval::Candidate};
 use rewag_net::Model;
 use rewag_train::eval;
@@ -16,13 +16,23 @@ use rewag_world::{Camera, Condition};
 /// tile is scored at the query's true heading and, for pose-aware models,
 /// the best of an N × N grid of in-tile offsets (`--retrieval-offsets`,
 /// 3 by default; see `rewag_train::eval`).
-pub(super) fn run(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
-    let test = HeldOutCity::new(
-        a.retrieval_seed,
-        a.retrieval_style,
-        a.retrieval_size_km * 1000.0,
-        stride,
-    )?;
+pub(super) fn run(a: &EvalArgs, main: &Model, settings: &Settings) -> Result<()> {
+    // Every model is measured on the main model's cells, each on tiles of
+    // the side it was trained on.
+    let (side, stride) = settings.tiling_asked(main);
+    let tiling = rewag_eval::tiling_for(main, side, stride)?;
+    let tiling_of = |model: &Model| {
+        rewag_eval::tiling_for(model, settings.tiling_asked(model).0, Some(tiling.stride))
+    };
+    let city_for = |tiling| {
+        HeldOutCity::new(
+            a.retrieval_seed,
+            a.retrieval_style,
+            a.retrieval_size_km * 1000.0,
+            tiling,
+        )
+    };
+    let test = city_for(tiling)?;
     let grid = &test.grid;
     let mut models = vec![("pose-aware".to_string(), main.clone())];
     // The shipped no-pose model when it is there; the others when asked
@@ -44,15 +54,16 @@ pub(super) fn run(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
         RetrievalViews::Drives => Some(test.drive_poses(a.queries)?),
     };
     println!(
-        "{} city seed {}, {} km: {} tiles of 60 m{} (1% = {top} tile{}), {} view{}{} at {}° FOV; pose-aware tiles at the best of {n}×{n} offsets",
+        "{} city seed {}, {} km: {} tiles of {} m{} (1% = {top} tile{}), {} view{}{} at {}° FOV; pose-aware tiles at the best of {n}×{n} offsets",
         format!("{:?}", a.retrieval_style).to_lowercase(),
         a.retrieval_seed,
         a.retrieval_size_km,
         grid.len(),
-        if stride == grid.tile_side() {
+        tiling.side,
+        if tiling.stride == tiling.side {
             String::new()
         } else {
-            format!(" every {stride} m")
+            format!(" every {} m", tiling.stride)
         },
         if top == 1 { "" } else { "s" },
         a.queries,
@@ -71,9 +82,17 @@ pub(super) fn run(a: &EvalArgs, main: &Model, stride: f64) -> Result<()> {
     println!("|---|---|---|---|---|---|---|---|---|---|");
     let mut wrote = String::new();
     for (k, (name, model)) in models.iter().enumerate() {
+        let other;
+        let own = tiling_of(model)?;
+        let test = if own == tiling {
+            &test
+        } else {
+            other = city_for(own)?;
+            &other
+        };
         let tiles = test.tiles(model);
         if k == 0 {
-            wrote = figures(a, &test, model, &tiles)?;
+            wrote = figures(a, test, model, &tiles)?;
         }
         for &condition in &a.retrieval_condition {
             let setting = (a.retrieval_fov, condition, usize::from(a.retrieval_offsets));

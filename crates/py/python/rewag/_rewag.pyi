@@ -144,10 +144,12 @@ def build_db(
     batch: int = 64,
     tile_stride: Optional[float] = None,
 ) -> Database:
-    """Every 60 m tile of `city` into a database file; releases the GIL.
+    """Every tile of `city` into a database file; releases the GIL.
 
-    `tile_stride` metres between tile centres (default 60, no overlap); 30,
-    overlapping tiles, is what `compass="none"` localization wants."""
+    The tiles are the side the model was trained on (60 m for the shipped
+    one); `tile_stride` metres between tile centres (default the model's:
+    60, no overlap, for the shipped one); 30, overlapping tiles, is what
+    `compass="none"` localization wants."""
 
 def run(
     experiment: Literal["c1", "c3", "boston", "kitti", "pose", "resampling", "fancy-pca"],
