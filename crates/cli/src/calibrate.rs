@@ -49,13 +49,12 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
     );
     ensure!(a.views > 0, "--views must be at least 1");
     let mut model = load_model(&a.model)?;
-    let asked = (a.tile_side, a.tile_stride);
-    let tiling = rewag_eval::tiling_for(&model, asked.0, asked.1)?;
+    let tiling = rewag_eval::tiling_for(&model, a.tile_side, a.tile_stride)?;
     eprintln!(
         "measuring on {} views of the validation city (organic, seed 202), {}° FOV, {:?}, tiles of {} m every {} m …",
         a.views, a.fov, a.condition, tiling.side, tiling.stride
     );
-    let noise = rewag_eval::measurement_noise(&model, (a.fov, a.condition), asked, a.views)?;
+    let noise = rewag_eval::measurement_noise(&model, (a.fov, a.condition), tiling, a.views)?;
     ensure!(
         noise.is_finite() && noise > 0.0,
         "the measured noise is {noise}: the model ranks the true tile first on every view, \

@@ -110,21 +110,16 @@ impl HeldOutCity {
 /// A model's measurement noise in similarity units: the RMS gap between
 /// the best tile's score and the true tile's at the true pose, over
 /// `views` road views of the validation city (organic, seed 202, 2 km; no
-/// test city) at `fov` and `condition`, on the model's tiles centred every
-/// `stride` metres ([`tiling_for`]) — the tiles of the database the σ will
-/// be used with.
+/// test city) at `fov` and `condition`, on tiles as `tiling` lays them
+/// (the model's, [`tiling_for`]) — the tiles of the database the σ will be
+/// used with.
 pub fn measurement_noise(
     model: &Model,
     (fov, condition): (f64, Condition),
-    (side, stride): (Option<f64>, Option<f64>),
+    tiling: Tiling,
     views: usize,
 ) -> Result<f64> {
-    let val = HeldOutCity::new(
-        202,
-        Style::Organic,
-        2000.0,
-        tiling_for(model, side, stride)?,
-    )?;
+    let val = HeldOutCity::new(202, Style::Organic, 2000.0, tiling)?;
     let tiles = val.tiles(model);
     Ok(val
         .recall(

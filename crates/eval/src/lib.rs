@@ -12,7 +12,7 @@
 use anyhow::{Context, Result};
 use rewag_db::{BuildOptions, Database, Progress};
 use rewag_filter::{Initialization, RunSummary};
-use rewag_geo::{Enu, TileGrid};
+use rewag_geo::{Enu, TileGrid, Tiling};
 use rewag_localize::{output, Compass, Localizer, LocalizerConfig};
 use rewag_net::Model;
 use rewag_world::{City, CityConfig, Condition, Style};
@@ -363,13 +363,19 @@ impl Settings {
         (side, self.tile_stride)
     }
 
+    /// The tiles `model`'s databases and σ are made on ([`tiling_for`]).
+    pub fn tiling(&self, model: &Model) -> Result<Tiling> {
+        let (side, stride) = self.tiling_asked(model);
+        tiling_for(model, side, stride)
+    }
+
     /// The σ `model` runs `scenario` with, and where it came from.
     pub fn sigma(&self, model: &Model, scenario: &Scenario) -> Result<(f64, String)> {
         if let Some(scale) = self.calibrated_sigma_scale {
             let noise = measurement_noise(
                 model,
                 (scenario.fov, scenario.condition),
-                self.tiling_asked(model),
+                self.tiling(model)?,
                 500,
             )?;
             return Ok((
@@ -396,8 +402,7 @@ impl Settings {
         progress: impl FnMut(Progress),
     ) -> Result<(Database, Option<PathBuf>)> {
         let c = city.config();
-        let (side, stride) = self.tiling_asked(model);
-        let tiling = tiling_for(model, side, stride)?;
+        let tiling = self.tiling(model)?;
         let grid = TileGrid::with_tiling(*city.area(), tiling)?;
         let stride = if tiling.stride == tiling.side {
             String::new()

@@ -19,8 +19,7 @@ use rewag_world::{Camera, Condition};
 pub(super) fn run(a: &EvalArgs, main: &Model, settings: &Settings) -> Result<()> {
     // Every model is measured on the main model's cells, each on tiles of
     // the side it was trained on.
-    let (side, stride) = settings.tiling_asked(main);
-    let tiling = rewag_eval::tiling_for(main, side, stride)?;
+    let tiling = settings.tiling(main)?;
     let tiling_of = |model: &Model| {
         rewag_eval::tiling_for(model, settings.tiling_asked(model).0, Some(tiling.stride))
     };
