@@ -103,7 +103,7 @@ fn run_stream(a: LocalizeArgs) -> Result<()> {
     );
     let stdin = std::io::BufReader::new(std::io::stdin());
     let mut stdout = std::io::stdout().lock();
-    let r = crate::stream::run(&mut loc, grid.tile_side(), stdin, &mut stdout, a.queue)?;
+    let r = crate::stream::run(&mut loc, stdin, &mut stdout, a.queue)?;
     eprintln!(
         "stream ended: {} estimates, {} error objects, {} frames predicted through",
         r.estimates, r.errors, r.skipped
@@ -344,14 +344,11 @@ pub fn localize_and_write(
         &o.join("track.png"),
         &figures::track(map, bounds, &truth, &est, &spread, (count / 15).max(1)),
     )?;
-    let summary = output::summary(&steps, grid.tile_side());
+    let summary = output::summary(&steps);
     if summary.is_some() {
         let err: Vec<f64> = steps.iter().filter_map(|r| r.error).collect();
         let rmse: Vec<f64> = steps.iter().filter_map(|r| r.particle_rmse).collect();
-        save_figure(
-            &o.join("error.png"),
-            &figures::error_plot(&err, &rmse, grid.tile_side()),
-        )?;
+        save_figure(&o.join("error.png"), &figures::error_plot(&err, &rmse))?;
     }
     let report = output::Report {
         frames: steps.len(),

@@ -7,6 +7,7 @@
 
 use anyhow::{Context, Result};
 use clap::ValueEnum;
+use rewag_filter::CONVERGED_WITHIN;
 use rewag_geo::{Enu, Odometry, VehicleMotion};
 use rewag_localize::{FrameInput, Localizer, StepRecord};
 use serde::{Deserialize, Serialize};
@@ -89,7 +90,7 @@ struct StreamEstimate {
     /// carry their own (no compass, or a poor one).
     heading_deg: Option<f64>,
     heading_spread_deg: Option<f64>,
-    /// The spread is below the tile side.
+    /// The spread is below [`CONVERGED_WITHIN`] (60 m).
     converged: bool,
     /// Frames predicted through without their image since the last
     /// estimate (`--queue newest`).
@@ -108,7 +109,7 @@ struct Latency {
 impl StreamEstimate {
     /// Rounded to what the numbers mean: 1e-8° (≈ 1 mm), millimetres,
     /// hundredths of a degree and microseconds.
-    fn new(r: &StepRecord, tile_side: f64, skipped: usize) -> Self {
+    fn new(r: &StepRecord, skipped: usize) -> Self {
         let round = |v: f64, digits: i32| {
             let k = 10f64.powi(digits);
             (v * k).round() / k
@@ -127,7 +128,7 @@ impl StreamEstimate {
             ess: round(r.estimate.ess, 1),
             heading_deg: deg(r.estimate.heading),
             heading_spread_deg: deg(r.estimate.heading_spread),
-            converged: r.estimate.spread < tile_side,
+            converged: r.estimate.spread < CONVERGED_WITHIN,
             skipped,
             latency_ms: Latency {
                 backbone: ms(t.backbone),
@@ -150,7 +151,6 @@ pub struct StreamReport {
 /// Runs the stream from `input` to `output` until the input ends.
 pub fn run(
     loc: &mut Localizer,
-    tile_side: f64,
     input: impl BufRead + Send + 'static,
     output: &mut impl Write,
     queue: Queue,
@@ -168,7 +168,6 @@ pub fn run(
     });
     let mut stream = Stream {
         loc,
-        tile_side,
         last_t: None,
         skipped: 0,
         report: StreamReport::default(),
@@ -219,7 +218,6 @@ fn error_object(line: usize, why: String, t: Option<f64>, predicted: bool) -> St
 /// The loop's state between frames.
 struct Stream<'l, 'a> {
     loc: &'l mut Localizer<'a>,
-    tile_side: f64,
     last_t: Option<f64>,
     /// Frames predicted through since the last estimate.
     skipped: usize,
@@ -274,7 +272,7 @@ impl Stream<'_, '_> {
         match self.loc.step(&input) {
             Ok(r) => {
                 self.report.estimates += 1;
-                let estimate = StreamEstimate::new(&r, self.tile_side, self.skipped);
+                let estimate = StreamEstimate::new(&r, self.skipped);
                 self.skipped = 0;
                 Some(serde_json::to_string(&estimate).expect("an estimate serializes"))
             }

@@ -466,8 +466,7 @@ impl Settings {
             let steps = (0..drive.frames.len())
                 .map(|k| loc.step(&spec.frame(&city, &drive, k, model, config.compass)))
                 .collect::<Result<Vec<_>, _>>()?;
-            let summary =
-                output::summary(&steps, db.grid().tile_side()).context("truth is known")?;
+            let summary = output::summary(&steps).context("truth is known")?;
             let last = steps.last().map(|r| r.estimate);
             let truth = drive.frames.last().map(|f| f.camera_heading);
             let (heading_error, heading_spread) = match (last, truth) {

@@ -50,7 +50,7 @@ pub use filter::{
 };
 pub use init::{HeadingPrior, Initialization};
 pub use measurement::{MeasurementModel, SimilarityLikelihood, SimilarityModel};
-pub use metrics::{Estimate, RunSummary, StepMetrics};
+pub use metrics::{Estimate, RunSummary, StepMetrics, CONVERGED_WITHIN};
 pub use motion::MotionModel;
 pub use particles::Particles;
 pub use resample::{ResamplePolicy, Resampler, Scheme};

@@ -31,6 +31,13 @@ pub struct StepMetrics {
     pub particle_rmse: f64,
 }
 
+/// Distance below which a run counts as converged: the particle RMSE for
+/// [`RunSummary`], the spread where the truth is unknown. The paper's 60 m
+/// tile side (`DESIGN.md` §4), fixed rather than read from the database so
+/// that models of other tilings compare: a 120 m tile of a 60 m cell would
+/// otherwise loosen it twofold.
+pub const CONVERGED_WITHIN: f64 = 60.0;
+
 /// A run in the paper's table columns (`DESIGN.md` §4).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
@@ -39,17 +46,17 @@ pub struct RunSummary {
     pub final_spread: f64,
     pub average_error: f64,
     /// First step (0-based) from which the particle RMSE stays below the
-    /// threshold (the tile side) to the end; `None` ("–") if never.
+    /// [`CONVERGED_WITHIN`] to the end; `None` ("–") if never.
     pub convergence_step: Option<usize>,
 }
 
 impl RunSummary {
     /// Summarizes a run; `None` for an empty one.
-    pub fn from_steps(steps: &[StepMetrics], threshold: f64) -> Option<Self> {
+    pub fn from_steps(steps: &[StepMetrics]) -> Option<Self> {
         let last = steps.last()?;
         let converged_from = steps
             .iter()
-            .rposition(|s| s.particle_rmse.is_nan() || s.particle_rmse >= threshold)
+            .rposition(|s| s.particle_rmse.is_nan() || s.particle_rmse >= CONVERGED_WITHIN)
             .map_or(Some(0), |k| (k + 1 < steps.len()).then_some(k + 1));
         Some(Self {
             steps: steps.len(),
@@ -86,22 +93,19 @@ mod tests {
             .iter()
             .map(|&r| step(r, r / 2.0))
             .collect();
-        let s = RunSummary::from_steps(&run, 60.0).unwrap();
+        let s = RunSummary::from_steps(&run).unwrap();
         assert_eq!(s.convergence_step, Some(3));
         assert_eq!(s.final_error, 15.0);
         assert!((s.average_error - 109.0).abs() < 1e-12);
         // Ending above the threshold: never converged.
         let run: Vec<_> = [30.0, 90.0].iter().map(|&r| step(r, r)).collect();
-        assert_eq!(
-            RunSummary::from_steps(&run, 60.0).unwrap().convergence_step,
-            None
-        );
+        assert_eq!(RunSummary::from_steps(&run).unwrap().convergence_step, None);
         // A NaN RMSE counts as not converged.
         let run: Vec<_> = [30.0, f64::NAN, 30.0].iter().map(|&r| step(r, r)).collect();
         assert_eq!(
-            RunSummary::from_steps(&run, 60.0).unwrap().convergence_step,
+            RunSummary::from_steps(&run).unwrap().convergence_step,
             Some(2)
         );
-        assert!(RunSummary::from_steps(&[], 60.0).is_none());
+        assert!(RunSummary::from_steps(&[]).is_none());
     }
 }

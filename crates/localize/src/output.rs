@@ -195,7 +195,7 @@ pub struct Report {
 }
 
 /// The paper's columns for a run with truth; `None` without truth.
-pub fn summary(steps: &[StepRecord], tile_side: f64) -> Option<RunSummary> {
+pub fn summary(steps: &[StepRecord]) -> Option<RunSummary> {
     let metrics: Option<Vec<StepMetrics>> = steps
         .iter()
         .map(|r| {
@@ -207,7 +207,7 @@ pub fn summary(steps: &[StepRecord], tile_side: f64) -> Option<RunSummary> {
             })
         })
         .collect();
-    RunSummary::from_steps(&metrics?, tile_side)
+    RunSummary::from_steps(&metrics?)
 }
 
 /// A table row in the paper's columns.

@@ -259,7 +259,7 @@ fn a_run_writes_a_consistent_track() {
 
     check_gpx(&steps, db.grid().frame());
 
-    let s = output::summary(&steps, 60.0).unwrap();
+    let s = output::summary(&steps).unwrap();
     assert_eq!(s.steps, 5);
     assert!((s.final_error - steps[4].error.unwrap()).abs() < 1e-12);
 

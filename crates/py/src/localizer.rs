@@ -31,7 +31,6 @@ self_cell::self_cell!(
 #[pyclass(module = "rewag")]
 pub struct Localizer {
     cell: Cell,
-    tile_side: f64,
 }
 
 #[pymethods]
@@ -133,10 +132,7 @@ impl Localizer {
             rewag_localize::Localizer::new(&o.model, &o.db, &config, prior)
         })
         .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        Ok(Self {
-            cell,
-            tile_side: grid.tile_side(),
-        })
+        Ok(Self { cell })
     }
 
     /// One frame: `image` an (H, W, 3) uint8 array; `odometry` the motion
@@ -167,7 +163,7 @@ impl Localizer {
         let record = py
             .detach(|| cell.with_dependent_mut(|_, loc| loc.step(&frame)))
             .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-        Ok(Estimate::new(&record, self.tile_side))
+        Ok(Estimate::new(&record))
     }
 
     /// The particle cloud: `{"east", "north", "weight"}` and `"heading"`
@@ -232,7 +228,7 @@ pub struct Estimate {
 }
 
 impl Estimate {
-    fn new(r: &StepRecord, tile_side: f64) -> Self {
+    fn new(r: &StepRecord) -> Self {
         Self {
             frame: r.index,
             t: r.time,
@@ -244,7 +240,7 @@ impl Estimate {
             ess: r.estimate.ess,
             heading: r.estimate.heading.map(f64::to_degrees),
             heading_spread: r.estimate.heading_spread.map(f64::to_degrees),
-            converged: r.estimate.spread < tile_side,
+            converged: r.estimate.spread < rewag_filter::CONVERGED_WITHIN,
         }
     }
 }

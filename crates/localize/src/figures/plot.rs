@@ -3,6 +3,7 @@
 use super::text::{self, Anchor};
 use super::{disc, fill_rect, line, ring, square, BLACK, ESTIMATE, PARTICLE, WHITE};
 use image::{Rgb, RgbImage};
+use rewag_filter::CONVERGED_WITHIN;
 
 /// The y axis of a [`Plot`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,9 +39,9 @@ const GREY: Rgb<u8> = Rgb([140, 140, 140]);
 const GRID: Rgb<u8> = Rgb([225, 225, 225]);
 const FAINT: Rgb<u8> = Rgb([242, 242, 242]);
 
-/// Error and particle RMSE in metres against frame, with the tile side
-/// for reference, on a log scale.
-pub fn error_plot(error: &[f64], rmse: &[f64], tile_side: f64) -> RgbImage {
+/// Error and particle RMSE in metres against frame, with the convergence
+/// distance for reference, on a log scale.
+pub fn error_plot(error: &[f64], rmse: &[f64]) -> RgbImage {
     let pts = |v: &[f64]| -> Vec<(f64, f64)> {
         v.iter().enumerate().map(|(i, &y)| (i as f64, y)).collect()
     };
@@ -60,7 +61,10 @@ pub fn error_plot(error: &[f64], rmse: &[f64], tile_side: f64) -> RgbImage {
                 colour: ESTIMATE,
             },
         ],
-        reference: Some((tile_side, format!("tile side ({tile_side} m)"))),
+        reference: Some((
+            CONVERGED_WITHIN,
+            format!("converged ({CONVERGED_WITHIN} m)"),
+        )),
     })
 }
 
@@ -343,7 +347,7 @@ mod tests {
         let error: Vec<f64> = (0..100)
             .map(|k| 900.0 * 0.9f64.powi(k).max(10.0 / 900.0))
             .collect();
-        let img = error_plot(&error, &error, 60.0);
+        let img = error_plot(&error, &error);
         assert_eq!(img.dimensions(), (860, 440));
         let red_rows: Vec<u32> = img
             .enumerate_pixels()

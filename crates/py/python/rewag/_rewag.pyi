@@ -77,7 +77,7 @@ class Estimate:
     ess: float
     heading: Optional[float]
     heading_spread: Optional[float]
-    converged: bool
+    converged: bool  # spread below 60 m (the paper's tile side)
 
 class Localizer:
     """A running localization; `step` one frame at a time."""
