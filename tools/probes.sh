@@ -4,7 +4,7 @@
 #   tools/probes.sh [path/to/rewag] > docs/probes.md
 set -u
 REWAG=${1:-target/release/rewag}
-M=models/synthetic-bins16.safetensors
+M=models/synthetic-bins16-120m.safetensors
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
 # Fixtures: a small database of city 7, a damaged copy, a sequence CSV

@@ -12,7 +12,7 @@ use std::time::Instant;
 
 #[derive(Args, Debug)]
 pub struct BuildDbArgs {
-    /// The model file (e.g. models/synthetic-bins16.safetensors).
+    /// The model file (e.g. models/synthetic-bins16-120m.safetensors).
     #[arg(long)]
     model: PathBuf,
     /// The database file to write (safetensors).

@@ -16,7 +16,7 @@ use std::time::Instant;
 
 /// The file name of the shipped model, under `models/`: the default of
 /// `demo` and `eval` (models/README.md).
-pub const SHIPPED_MODEL: &str = "synthetic-bins16.safetensors";
+pub const SHIPPED_MODEL: &str = "synthetic-bins16-120m.safetensors";
 
 /// A shipped model, found from the working directory or the checkout.
 pub fn default_model(name: &str) -> PathBuf {
@@ -31,7 +31,7 @@ pub fn default_model(name: &str) -> PathBuf {
 
 #[derive(Args, Debug)]
 pub struct DemoArgs {
-    /// The model (default: the shipped models/synthetic-bins16.safetensors).
+    /// The model (default: the shipped models/synthetic-bins16-120m.safetensors).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Output folder: database, track, table and figures.
@@ -93,10 +93,11 @@ pub fn run(a: DemoArgs) -> Result<()> {
     .context("building the demo city")?;
     let grid = TileGrid::with_tiling(*city.area(), model.tiling_or_paper())?;
     eprintln!(
-        "[1/3] database: {} × {} tiles of {} m over a {} km grid city (seed {})",
+        "[1/3] database: {} × {} tiles of {} m every {} m over a {} km grid city (seed {})",
         grid.cols(),
         grid.rows(),
         grid.tile_side(),
+        grid.stride(),
         a.size_km,
         a.seed
     );

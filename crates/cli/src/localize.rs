@@ -72,8 +72,8 @@ fn open_database(path: &Path, model: &Model, config: &LocalizerConfig) -> Result
     if config.compass.per_particle() && grid.stride() >= grid.tile_side() {
         eprintln!(
             "note: without a trusted compass, a database of overlapping tiles converges more often \
-             (build-db --tile-stride {:.0}: 58 of 60 C-1-like drives against 54 with the shipped model, \
-             59 against 47 with the north-up one; docs/live-vehicle.md)",
+             (build-db --tile-stride {:.0}: 58 of 60 C-1-like drives against 54 with the 60 m-tile \
+             model, 59 against 47 with the north-up one; docs/live-vehicle.md)",
             grid.tile_side() / 2.0
         );
     }
@@ -81,7 +81,7 @@ fn open_database(path: &Path, model: &Model, config: &LocalizerConfig) -> Result
     if config.compass.per_particle() && config.filter.particles < wanted {
         eprintln!(
             "note: without a trusted compass a heading-bins model must find place and heading \
-             together: the shipped one (16 heading bins) converged on 50 of 60 C-1-like drives on \
+             together: the shipped one (16 heading bins) converged on 54 of 60 C-1-like drives on \
              30,000 particles and 58 of 60 on {wanted} (the default; docs/live-vehicle.md)"
         );
     }

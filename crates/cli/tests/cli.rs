@@ -152,8 +152,9 @@ fn eval_retrieval_says_which_grid_it_measured_on() {
         "0",
     ];
     for (stride, header) in [
-        (None, "25 tiles of 60 m (1% = 1 tile), 3 views"),
-        (Some("30"), "100 tiles of 60 m every 30 m (1% = 1 tile)"),
+        // The shipped model's own tiles: 120 m images every 60 m.
+        (None, "25 tiles of 120 m every 60 m (1% = 1 tile), 3 views"),
+        (Some("30"), "100 tiles of 120 m every 30 m (1% = 1 tile)"),
     ] {
         let mut args = vec!["eval", "retrieval"];
         args.extend(small);
@@ -307,7 +308,7 @@ fn calibrate_writes_a_sigma_that_the_demo_then_uses() {
     let out = tempfile::tempdir().unwrap();
     let dir = out.path().to_str().unwrap();
     let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../models/synthetic-bins16.safetensors");
+        .join("../../models/synthetic-bins16-120m.safetensors");
     // The shipped weights without their stored σ: calibrate must add one.
     let device = burn::tensor::Device::flex();
     let mut original = rewag_net::Model::load(&shipped, None, &device).unwrap();
@@ -477,7 +478,7 @@ fn frames_from_another_city_and_a_prior_outside_the_database_are_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let db = tmp.path().join("city7.db.safetensors");
     let model = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../models/synthetic-bins16.safetensors");
+        .join("../../models/synthetic-bins16-120m.safetensors");
     let model = model.to_str().unwrap();
     let built = rewag(&[
         "build-db",
@@ -629,7 +630,7 @@ fn a_geotiff_that_misses_the_area_is_refused() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let tiff = root.join("../shared/data/geotiff/cogeo.tif");
     assert!(tiff.exists(), "missing shared data {}", tiff.display());
-    let model = root.join("models/synthetic-bins16.safetensors");
+    let model = root.join("models/synthetic-bins16-120m.safetensors");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("db.safetensors");
     let build_at = |origin: &str| {

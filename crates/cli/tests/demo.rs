@@ -11,7 +11,8 @@ fn rewag() -> Command {
 }
 
 fn shipped_model() -> PathBuf {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/synthetic-bins16.safetensors");
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../models/synthetic-bins16-120m.safetensors");
     assert!(p.exists(), "the shipped model is missing: {}", p.display());
     p
 }

@@ -30,8 +30,8 @@ fn eval_prints_the_libraries_results() {
         String::from_utf8_lossy(&o.stderr)
     );
 
-    let path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/synthetic-bins16.safetensors");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../models/synthetic-bins16-120m.safetensors");
     let model = rewag_net::Model::load(&path, None, &burn::tensor::Device::flex()).unwrap();
     let settings = Settings {
         out: dir.path().to_path_buf(),

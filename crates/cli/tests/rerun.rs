@@ -15,7 +15,7 @@ fn rewag(args: &[&str]) -> std::process::Output {
 
 fn model() -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../models/synthetic-bins16.safetensors")
+        .join("../../models/synthetic-bins16-120m.safetensors")
         .to_string_lossy()
         .into_owned()
 }

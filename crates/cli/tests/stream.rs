@@ -18,7 +18,7 @@ fn ok(o: &std::process::Output) {
 
 fn model() -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../models/synthetic-bins16.safetensors")
+        .join("../../models/synthetic-bins16-120m.safetensors")
         .to_string_lossy()
         .into_owned()
 }
@@ -229,23 +229,31 @@ fn the_stream_gives_the_batch_estimates_and_survives_bad_lines() {
 #[test]
 fn without_a_compass_a_seeded_drive_converges_and_finds_its_heading() {
     let tmp = tempfile::tempdir().unwrap();
-    let db = tmp.path().join("db.safetensors");
     let city = ["--city", "31", "--size-km", "2"];
-    ok(&rewag(
-        &[
+    let build = |db: &Path, stride: &[&str]| {
+        ok(&rewag(
             &[
-                "build-db",
-                "--model",
-                &model(),
-                "--out",
-                db.to_str().unwrap(),
-            ][..],
-            &city,
-        ]
-        .concat(),
-    ));
+                &[
+                    "build-db",
+                    "--model",
+                    &model(),
+                    "--out",
+                    db.to_str().unwrap(),
+                ][..],
+                stride,
+                &city,
+            ]
+            .concat(),
+        ))
+    };
+    // The model's own tiles (120 m every 60 m) overlap; tiles every
+    // 120 m do not.
+    let db = tmp.path().join("db.safetensors");
+    let apart = tmp.path().join("apart.safetensors");
+    build(&db, &[]);
+    build(&apart, &["--tile-stride", "120"]);
     let out = tmp.path().join("run");
-    let localize = |out: &Path, frames: &str, particles: &[&str]| {
+    let localize = |db: &Path, out: &Path, frames: &str, particles: &[&str]| {
         rewag(
             &[
                 &[
@@ -273,25 +281,31 @@ fn without_a_compass_a_seeded_drive_converges_and_finds_its_heading() {
         )
     };
     // Not told how many, a heading-bins model without a compass runs on
-    // twice the paper's particles, and says so.
-    let short = localize(&tmp.path().join("short"), "3", &[]);
+    // twice the paper's particles, and says so; on overlapping tiles it
+    // asks for no others.
+    let short = localize(&db, &tmp.path().join("short"), "3", &[]);
     ok(&short);
     let stderr = String::from_utf8_lossy(&short.stderr);
     assert!(
         stderr.contains("60000 particles: a heading-bins model")
-            && !stderr.contains("place and heading together"),
+            && !stderr.contains("place and heading together")
+            && !stderr.contains("build-db --tile-stride"),
         "{stderr}"
     );
-    let run = localize(&out, "150", &["--particles", "20000"]);
-    ok(&run);
-    // The plain grid converges less often without a compass: the run says so.
-    let stderr = String::from_utf8_lossy(&run.stderr);
+    // Tiles that do not overlap converge less often without a compass:
+    // the run says so, and which stride to build instead.
+    let short = localize(&apart, &tmp.path().join("apart"), "3", &[]);
+    ok(&short);
+    let stderr = String::from_utf8_lossy(&short.stderr);
     assert!(
-        stderr.contains("build-db --tile-stride 30"),
+        stderr.contains("build-db --tile-stride 60"),
         "no overlap note: {stderr}"
     );
+    let run = localize(&db, &out, "150", &["--particles", "20000"]);
+    ok(&run);
     // The shipped model has heading bins, which without a compass need
     // more particles than the 20,000 given: the run says so.
+    let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(
         stderr.contains("must find place and heading together")
             && stderr.contains("58 of 60 on 60000"),

@@ -5,8 +5,8 @@ use rewag_eval::{Event, Experiment, Models, Settings};
 use std::path::Path;
 
 fn model() -> rewag_net::Model {
-    let path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/synthetic-bins16.safetensors");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../models/synthetic-bins16-120m.safetensors");
     rewag_net::Model::load(&path, None, &burn::tensor::Device::flex())
         .unwrap_or_else(|e| panic!("the shipped model {}: {e}", path.display()))
 }

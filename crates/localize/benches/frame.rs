@@ -2,7 +2,7 @@
 //! split as `DESIGN.md` §8 budgets it: the ground backbone (once per
 //! frame), the shortcut (tile lookup and a dot product per particle) and
 //! the filter (motion, weights, resampling, estimate), plus the whole
-//! `Localizer::step`. The shipped model (`models/synthetic-bins16.safetensors`,
+//! `Localizer::step`. The shipped model (`models/synthetic-bins16-120m.safetensors`,
 //! or the model file `REWAG_BENCH_MODEL` names, to compare two in one
 //! session) over a 1.8 km synthetic city (900 tiles).
 //!
@@ -38,7 +38,10 @@ const PARTICLES: usize = 30_000;
 
 fn bench_frame(c: &mut Criterion) {
     let path = std::env::var_os("REWAG_BENCH_MODEL").map_or_else(
-        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/synthetic-bins16.safetensors"),
+        || {
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../models/synthetic-bins16-120m.safetensors")
+        },
         std::path::PathBuf::from,
     );
     let model = Model::load(&path, None, &Device::flex())

@@ -81,9 +81,9 @@ impl Compass {
     /// own heading and the database describes each tile in several turns
     /// (`turns`, a heading-bins model). Such a model's score falls off
     /// within 15–30° of the true heading, where a north-up model's barely
-    /// moves, so the filter must find place and heading together: 50 of 60
-    /// C-1-like drives converge on 30,000 particles, 58 on 60,000
-    /// (docs/experiments/no-compass.md).
+    /// moves, so the filter must find place and heading together: with the
+    /// shipped model 54 of 60 C-1-like drives converge on 30,000 particles,
+    /// 58 on 60,000 (docs/live-vehicle.md).
     pub fn default_particles(self, turns: usize) -> usize {
         if self.per_particle() && turns > 1 {
             2 * PAPER_PARTICLES

@@ -28,7 +28,7 @@ pub struct Model {
 
 #[pymethods]
 impl Model {
-    /// Loads a model file (`models/synthetic-bins16.safetensors`).
+    /// Loads a model file (`models/synthetic-bins16-120m.safetensors`).
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Self> {
         let inner = rewag_net::Model::load(&path, None, &burn::tensor::Device::flex())
@@ -218,6 +218,18 @@ impl Database {
     #[getter]
     fn turns(&self) -> usize {
         self.inner.meta().turns
+    }
+
+    /// The side of each tile's image, metres (an offset's unit).
+    #[getter]
+    fn tile_side(&self) -> f64 {
+        self.inner.grid().tile_side()
+    }
+
+    /// Metres between tile centres (the side, or less where tiles overlap).
+    #[getter]
+    fn tile_stride(&self) -> f64 {
+        self.inner.grid().stride()
     }
 
     /// Every tile's descriptor, float32 (tiles × turns, D), in the grid's

@@ -17,7 +17,7 @@ import pytest
 import rewag
 
 ROOT = Path(__file__).resolve().parents[3]
-MODEL = ROOT / "models" / "synthetic-bins16.safetensors"
+MODEL = ROOT / "models" / "synthetic-bins16-120m.safetensors"
 CLI = Path(os.environ.get("REWAG_BIN", ROOT / "target" / "release" / "rewag"))
 
 # A 1 km city: 289 tiles, built in seconds with the small model.
@@ -54,6 +54,9 @@ def test_build_db_takes_the_cli_tile_stride(model, tmp_path):
     half = rewag.build_db(model, small, tmp_path / "half.rwdb", tile_stride=30.0)
     assert len(plain) == 5 * 5
     assert len(half) == 10 * 10
+    # The model's own tiles: 120 m images around cells 60 m apart.
+    assert (plain.tile_side, plain.tile_stride) == (120.0, 60.0)
+    assert (half.tile_side, half.tile_stride) == (120.0, 30.0)
     cli = tmp_path / "cli.rwdb"
     subprocess.run(
         [str(CLI), "build-db", "--model", str(MODEL), "--out", str(cli),
@@ -62,7 +65,7 @@ def test_build_db_takes_the_cli_tile_stride(model, tmp_path):
     )
     np.testing.assert_allclose(rewag.Database.open(cli).descriptors, half.descriptors, atol=1e-6)
     with pytest.raises(ValueError, match="tile_stride"):
-        rewag.build_db(model, small, tmp_path / "gaps.rwdb", tile_stride=90.0)
+        rewag.build_db(model, small, tmp_path / "gaps.rwdb", tile_stride=150.0)
 
 
 def test_localization_equals_the_cli(model, city, db, tmp_path):
@@ -155,10 +158,12 @@ def test_descriptors_and_similarity_agree_with_the_database(model, city, db):
     up = turn * 360.0 / bins if bins else None
     width = model.tile_descriptors([city.render_tile(0.0, 0.0)]).shape[1]
     assert stored.shape == (len(database) * turns, width)
-    # The tile's centre, as the database grid places it.
+    # The tile's centre, as the database grid places it (offsets are in
+    # tile sides, and the shipped model's tiles are wider than their cells).
     dx, dy = offset
-    cx, cy = frame["east"] - dx * 60.0, frame["north"] - dy * 60.0
-    tile = city.render_tile(cx, cy, 60.0, model.tile_size[1], up_deg=up)
+    side = database.tile_side
+    cx, cy = frame["east"] - dx * side, frame["north"] - dy * side
+    tile = city.render_tile(cx, cy, side, model.tile_size[1], up_deg=up)
     ours = model.tile_descriptors(np.stack([tile]))[0]
     assert np.allclose(ours, stored[index * turns + turn], atol=1e-5)
     assert abs(np.linalg.norm(ours) - 1.0) < 1e-4

@@ -55,6 +55,15 @@ class Database:
     def origin(self) -> Tuple[float, float]:
         """(lat, lon) of the origin of the database's metres."""
     @property
+    def turns(self) -> int:
+        """Descriptors per tile: the model's heading bins, 1 if north-up."""
+    @property
+    def tile_side(self) -> float:
+        """The side of each tile's image, metres (an offset's unit)."""
+    @property
+    def tile_stride(self) -> float:
+        """Metres between tile centres (less than the side: overlapping)."""
+    @property
     def descriptors(self) -> npt.NDArray[np.float32]:
         """Every tile's descriptor (tiles, D), in grid order (a copy)."""
     def locate(
