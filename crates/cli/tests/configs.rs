@@ -1,7 +1,7 @@
 //! The recipes under `configs/` parse (unknown fields are refused), and
 //! each shipped one's model file is in `models/` with the architecture the
-//! recipe names — a model retrained from a changed recipe, or a recipe
-//! edited without retraining, fails here.
+//! recipe names and the tiles it was trained on — a model retrained from a
+//! changed recipe, or a recipe edited without retraining, fails here.
 
 use burn::tensor::Device;
 use rewag_net::Model;
@@ -45,9 +45,18 @@ fn every_recipe_parses_and_every_shipped_model_matches_its_recipe() {
             path.display(),
             cfg.out.display()
         );
-        let model = root().join(&cfg.out);
-        if let Err(e) = Model::load(&model, Some(&cfg.net), &Device::flex()) {
-            panic!("{} (from {}): {e}", model.display(), path.display());
+        let file = root().join(&cfg.out);
+        let model = Model::load(&file, Some(&cfg.net), &Device::flex())
+            .unwrap_or_else(|e| panic!("{} (from {}): {e}", file.display(), path.display()));
+        // A recipe with `tile_stride` records its tiles in the model (the
+        // older recipes predate the record, and their files hold none).
+        if cfg.pairs.tile_stride.is_some() {
+            assert_eq!(
+                model.tiling,
+                Some(cfg.pairs.tiling().unwrap()),
+                "{}: the model's tiles are not the recipe's",
+                path.display()
+            );
         }
     }
     let experiments = recipes(&root().join("configs/experiments"));
