@@ -24,7 +24,7 @@ pub struct CalibrateArgs {
     tile_side: Option<f64>,
     /// Metres between tile centres of the databases it will be used with
     /// (default: as the model was trained, for the shipped one 60, the
-    /// paper's non-overlapping grid; 30: `build-db --tile-stride 30`).
+    /// paper's grid of cells; 30: `build-db --tile-stride 30`).
     #[arg(long, value_name = "METRES")]
     tile_stride: Option<f64>,
     /// σ is this multiple of the measured noise. Consecutive frames see

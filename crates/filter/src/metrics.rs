@@ -45,7 +45,7 @@ pub struct RunSummary {
     pub final_error: f64,
     pub final_spread: f64,
     pub average_error: f64,
-    /// First step (0-based) from which the particle RMSE stays below the
+    /// First step (0-based) from which the particle RMSE stays below
     /// [`CONVERGED_WITHIN`] to the end; `None` ("–") if never.
     pub convergence_step: Option<usize>,
 }

@@ -184,10 +184,10 @@ impl City {
 /// Builds the database of every tile of `city` with `model` into `out`
 /// (resuming an interrupted build), calling `progress(done, total)` after
 /// each batch; the GIL is released while tiles are computed. The tiles are
-/// the side the model was trained on (60 m for the shipped one);
-/// `tile_stride` (metres, default as the model was trained) as `build-db
-/// --tile-stride`: 30 makes the tiles overlap, which localization without
-/// a compass wants.
+/// the side the model was trained on (120 m for the shipped one);
+/// `tile_stride` (metres, default as the model was trained: 60 for the
+/// shipped one) as `build-db --tile-stride`: 30 centres them closer, which
+/// localization without a compass converges sooner on.
 #[pyfunction]
 #[pyo3(signature = (model, city, out, progress=None, batch=64, tile_stride=None))]
 pub fn build_db(

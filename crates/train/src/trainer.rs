@@ -577,7 +577,7 @@ pub fn train(
     let mut trained = inference_copy(&model);
     // The synthetic cities' tiles are the config's; VIGOR's are its own.
     if matches!(source, ExampleSource::Cities(_)) {
-        trained.tiling = cfg.pairs.tiling().ok();
+        trained.tiling = Some(tiling);
     }
     trained.save(&cfg.out)?;
     report(Event::Saved {

@@ -134,9 +134,9 @@ pub struct EvalArgs {
     tile_side: Option<f64>,
     /// Distance between tile centres, metres, of the localization database
     /// and of the grids σ is calibrated and retrieval measured on (default:
-    /// as the model was trained; for the shipped one the 60 m tile side,
-    /// the paper's non-overlapping grid; 30 keeps every particle within a
-    /// quarter tile of its tile's centre).
+    /// as the model was trained; for the shipped one 60 m, the paper's grid
+    /// of cells; 30 halves every particle's distance to its nearest tile
+    /// centre).
     #[arg(long, value_name = "METRES")]
     tile_stride: Option<f64>,
     /// Localize without a compass (vehicle-frame odometry, a heading per

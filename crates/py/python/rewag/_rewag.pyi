@@ -155,10 +155,10 @@ def build_db(
 ) -> Database:
     """Every tile of `city` into a database file; releases the GIL.
 
-    The tiles are the side the model was trained on (60 m for the shipped
+    The tiles are the side the model was trained on (120 m for the shipped
     one); `tile_stride` metres between tile centres (default the model's:
-    60, no overlap, for the shipped one); 30, overlapping tiles, is what
-    `compass="none"` localization wants."""
+    60 for the shipped one); 30 centres them closer, which
+    `compass="none"` localization converges sooner on."""
 
 def run(
     experiment: Literal["c1", "c3", "boston", "kitti", "pose", "resampling", "fancy-pca"],
