@@ -1,6 +1,7 @@
 //! `rewag train` killed mid-epoch resumes from its checkpoint and ends with
 //! exactly the model an uninterrupted run makes: no batch repeated or
-//! skipped, Adam's state and the mining pool restored.
+//! skipped, Adam's state, the mining pool and the average of the weights
+//! (`ema_decay`; the model saved is that average) restored.
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;
@@ -15,6 +16,7 @@ epoch_steps = 15
 triplet_epochs = 2
 trinomial_epochs = 2
 validation_queries = 0
+ema_decay = 0.9
 mining_pool = 12
 cities = 2
 

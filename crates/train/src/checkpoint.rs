@@ -5,7 +5,8 @@
 //! says which batch comes next.
 //!
 //! A checkpoint is a folder: `model.safetensors` (the model file format),
-//! `optimizer.bin` (burn's optimizer record) and `state.json` (step, the
+//! `optimizer.bin` (burn's optimizer record), `ema.safetensors` (the
+//! average of the weights, for recipes that keep one) and `state.json` (step, the
 //! configuration's fingerprint and the order of the parameter ids the
 //! optimizer record is keyed by). It is written beside the old one and
 //! swapped in by renames, so a kill never leaves a half-written checkpoint.
@@ -60,6 +61,8 @@ pub struct Resumed {
     pub model: Model,
     pub optimizer: ModuleOptimizer,
     pub temperature: Temperature,
+    /// The average of the weights ([`crate::ema`]), when one was saved.
+    pub ema: Option<Model>,
 }
 
 struct CollectIds(Vec<u64>);
@@ -79,6 +82,8 @@ impl ModuleMapper for AssignIds<'_> {
         param
     }
 }
+
+const EMA_FILE: &str = "ema.safetensors";
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
     move |source| CheckpointError::Io {
@@ -101,6 +106,7 @@ pub fn save(
     model: &Model,
     optimizer: &ModuleOptimizer,
     temperature: Option<&Temperature>,
+    ema: Option<&Model>,
 ) -> Result<(), CheckpointError> {
     let tmp = sibling(dir, ".tmp");
     let old = sibling(dir, ".old");
@@ -109,6 +115,9 @@ pub fn save(
     }
     std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
     model.save(&tmp.join("model.safetensors"))?;
+    if let Some(ema) = ema {
+        ema.save(&tmp.join(EMA_FILE))?;
+    }
     let bytes = optimizer
         .to_record()
         .into_bytes()
@@ -199,10 +208,16 @@ pub fn load(
         }
     })?;
     let optimizer = crate::trainer::optimizer().load_record(record);
+    let ema = dir.join(EMA_FILE);
+    let ema = ema
+        .exists()
+        .then(|| Model::load(&ema, Some(config), &Device::flex()))
+        .transpose()?;
     Ok(Some(Resumed {
         step: state.step,
         model,
         optimizer,
         temperature: state.temperature.unwrap_or_default(),
+        ema,
     }))
 }

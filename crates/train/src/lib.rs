@@ -5,6 +5,7 @@
 
 pub mod augment;
 pub mod checkpoint;
+pub mod ema;
 pub mod eval;
 pub mod fancy_pca;
 pub mod loss;

@@ -5,6 +5,7 @@
 
 use crate::augment::Photometric;
 use crate::checkpoint::{self, CheckpointError};
+use crate::ema::Ema;
 use crate::eval::{recall, tile_descriptors, Recall};
 use crate::loss::Trinomial;
 use crate::mining::Pool;
@@ -74,6 +75,13 @@ pub struct TrainConfig {
     /// first step to this at the last along a half cosine; without, it is
     /// constant.
     pub final_learning_rate: Option<f64>,
+    /// With a value d in (0, 1), the model validated and saved is an
+    /// exponential moving average of the weights with decay d
+    /// ([`crate::ema`]); without, the last step's weights. (Left out of the
+    /// serialized config when absent, so that earlier checkpoints keep
+    /// their fingerprint.)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ema_decay: Option<f64>,
     /// Steps per epoch: the unit of validation, checkpoints and mining.
     pub epoch_steps: usize,
     /// Epochs with the soft-margin triplet loss (or `first_loss`), then with the trinomial
@@ -188,6 +196,7 @@ impl Default for TrainConfig {
             learning_rate: 1e-3,
             conv_init: ConvInit::Torch,
             final_learning_rate: None,
+            ema_decay: None,
             epoch_steps: 200,
             triplet_epochs: 30,
             trinomial_epochs: 15,
@@ -433,6 +442,11 @@ pub fn train(
             )));
         }
     }
+    if let Some(d) = cfg.ema_decay.filter(|d| !(*d > 0.0 && *d < 1.0)) {
+        return Err(TrainError::Config(format!(
+            "ema_decay must be between 0 and 1 (e.g. 0.999), got {d}"
+        )));
+    }
     let range = cfg.pairs.fov_range_deg.unwrap_or([cfg.pairs.fov_deg; 2]);
     for (field, fov) in [
         ("pairs.fov_deg", cfg.pairs.fov_deg),
@@ -491,7 +505,7 @@ pub fn train(
     let device = Device::flex().autodiff();
     let ckpt = cfg.checkpoint_dir();
     let fingerprint = cfg.fingerprint();
-    let (first, model, mut opt, mut temperature) = match resume
+    let (first, model, mut opt, mut temperature, average) = match resume
         .then(|| checkpoint::load(&ckpt, &fingerprint, &cfg.net, &device))
         .transpose()?
         .flatten()
@@ -501,16 +515,30 @@ pub fn train(
                 step: r.step,
                 path: ckpt.clone(),
             });
-            (r.step, r.model, r.optimizer, r.temperature)
+            (r.step, r.model, r.optimizer, r.temperature, r.ema)
         }
         None => {
             let model = match &cfg.init {
                 Some(path) => Model::load(path, Some(&cfg.net), &device)?,
                 None => Model::initialized(cfg.net.clone(), cfg.conv_init, &device, cfg.seed)?,
             };
-            (0, model, optimizer(), Temperature::default())
+            (0, model, optimizer(), Temperature::default(), None)
         }
     };
+    let mut ema = cfg
+        .ema_decay
+        .map(|d| match average {
+            Some(avg) => Ok(Ema {
+                model: avg,
+                decay: d,
+            }),
+            None if first == 0 => Ok(Ema::new(&model, d)),
+            None => Err(CheckpointError::Invalid {
+                path: ckpt.display().to_string(),
+                why: "the recipe averages the weights (ema_decay) but the checkpoint holds no average".into(),
+            }),
+        })
+        .transpose()?;
     let total = cfg.total_steps();
     let mut last = None;
     let mut pool = None;
@@ -540,6 +568,9 @@ pub fn train(
                 input,
             );
             model = next;
+            if let Some(ema) = &mut ema {
+                ema.update(&model, step);
+            }
             report(Event::Step {
                 step: step + 1,
                 total,
@@ -549,7 +580,7 @@ pub fn train(
             });
             if (step + 1) % cfg.epoch_steps == 0 || step + 1 == total {
                 if cfg.validation_queries > 0 {
-                    let r = validate(&model, cfg, &val);
+                    let r = validate(ema.as_ref().map_or(&model, |e| &e.model), cfg, &val);
                     report(Event::Validation {
                         step: step + 1,
                         recall: r,
@@ -557,7 +588,8 @@ pub fn train(
                     last = Some(r);
                 }
                 let t = (cfg.first_loss == FirstLoss::InfoNce).then_some(&temperature);
-                checkpoint::save(&ckpt, step + 1, &fingerprint, &model, &opt, t)?;
+                let avg = ema.as_ref().map(|e| &e.model);
+                checkpoint::save(&ckpt, step + 1, &fingerprint, &model, &opt, t, avg)?;
                 report(Event::Checkpoint {
                     step: step + 1,
                     path: ckpt.clone(),
@@ -574,7 +606,10 @@ pub fn train(
             })
         })?;
     }
-    let mut trained = inference_copy(&model);
+    let mut trained = match ema {
+        Some(ema) => ema.model,
+        None => inference_copy(&model),
+    };
     // The synthetic cities' tiles are the config's; VIGOR's are its own.
     if matches!(source, ExampleSource::Cities(_)) {
         trained.tiling = Some(tiling);
