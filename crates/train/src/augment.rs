@@ -1,7 +1,7 @@
 //! Photometric augmentation of the (sunny) training views, so that a model
 //! trained on bright light meets overcast and dusk frames it never saw:
-//! brightness, contrast, gamma, colour temperature, saturation and blur,
-//! each drawn per view from the example's own generator (so a batch stays a
+//! brightness, contrast, gamma, colour temperature, saturation, blur and a
+//! gradient of light across the view, each drawn per view from the example's own generator (so a batch stays a
 //! function of its step). Fancy PCA ([`crate::fancy_pca`]) is the paper's
 //! colour shift; these change the light itself.
 
@@ -25,6 +25,19 @@ pub struct Photometric {
     pub desaturate: f64,
     /// Gaussian blur of σ ~ U(0, x) pixels.
     pub blur: f64,
+    /// A gradient of light across the view: each pixel ×e^(g·⟨u, p⟩), with
+    /// p its position scaled to [−1, 1]², u a random direction and
+    /// g ~ U(0, x). Low sun lights facades and leaves the ground dark, which
+    /// no change of the whole image's exposure or colour imitates (and
+    /// per-image normalization removes those anyway). (Left out of the
+    /// serialized config when 0, so that earlier checkpoints keep their
+    /// fingerprint.)
+    #[serde(skip_serializing_if = "is_zero")]
+    pub gradient: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Photometric {
@@ -41,6 +54,7 @@ impl Photometric {
             ("temperature", self.temperature),
             ("desaturate", self.desaturate),
             ("blur", self.blur),
+            ("gradient", self.gradient),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!(
@@ -86,6 +100,22 @@ pub fn augment(img: &RgbImage, p: &Photometric, rng: &mut impl Rng) -> RgbImage 
     } else {
         0.0
     };
+    // Drawn last, so that recipes without it keep their other draws.
+    let ramp = if p.gradient > 0.0 {
+        let (g, theta) = (
+            rng.random_range(0.0..p.gradient),
+            rng.random_range(0.0..std::f64::consts::TAU),
+        );
+        let (w, h) = (f64::from(img.width()), f64::from(img.height()));
+        // Per unit of x and y in pixels, so that ⟨u, p⟩ spans [−1, 1] on each axis.
+        [
+            g * theta.cos() * 2.0 / w.max(1.0),
+            g * theta.sin() * 2.0 / h.max(1.0),
+            g,
+        ]
+    } else {
+        [0.0; 3]
+    };
     let n = f64::from(img.width() * img.height()).max(1.0);
     let mean: f64 = img
         .pixels()
@@ -94,11 +124,19 @@ pub fn augment(img: &RgbImage, p: &Photometric, rng: &mut impl Rng) -> RgbImage 
         / n
         / 255.0;
     let mut out = img.clone();
-    for px in out.pixels_mut() {
+    for (x, y, px) in out.enumerate_pixels_mut() {
+        let light = if ramp[2] > 0.0 {
+            // Pixel centres, so that the ramp is symmetric about the middle.
+            let (fx, fy) = (f64::from(x) + 0.5, f64::from(y) + 0.5);
+            let (w, h) = (f64::from(img.width()), f64::from(img.height()));
+            (ramp[0] * (fx - w / 2.0) + ramp[1] * (fy - h / 2.0)).exp()
+        } else {
+            1.0
+        };
         let c: [f64; 3] = std::array::from_fn(|k| {
             let v = f64::from(px.0[k]) / 255.0;
             let v = ((v - mean) * contrast + mean).clamp(0.0, 1.0);
-            (v.powf(gamma) * gain * tint[k]).clamp(0.0, 1.0)
+            (v.powf(gamma) * gain * light * tint[k]).clamp(0.0, 1.0)
         });
         let y = 0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2];
         for (out, v) in px.0.iter_mut().zip(c) {
@@ -130,6 +168,7 @@ mod tests {
         temperature: 0.3,
         desaturate: 0.6,
         blur: 1.5,
+        gradient: 0.8,
     };
 
     #[test]
@@ -173,6 +212,34 @@ mod tests {
     }
 
     #[test]
+    fn a_gradient_lights_one_side_and_darkens_the_other() {
+        let img = RgbImage::from_pixel(16, 16, image::Rgb([100, 100, 100]));
+        let p = Photometric {
+            gradient: 1.0,
+            ..Photometric::default()
+        };
+        let mut rng = Pcg64Mcg::seed_from_u64(3);
+        let mut spans = Vec::new();
+        for _ in 0..50 {
+            let out = augment(&img, &p, &mut rng);
+            let v: Vec<f64> = out.pixels().map(|px| f64::from(px.0[0])).collect();
+            let (lo, hi) = v
+                .iter()
+                .fold((255.0f64, 0.0f64), |(lo, hi), &x| (lo.min(x), hi.max(x)));
+            // The mean light stays near the input's: the ramp is centred.
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            assert!((90.0..=120.0).contains(&mean), "mean {mean}");
+            // No more than ×e^±g·(|cos θ| + |sin θ|) ≤ e^±√2 at the corners.
+            assert!(lo >= 100.0 * (-(2f64.sqrt())).exp() - 1.0, "{lo}");
+            spans.push(hi - lo);
+        }
+        // Some draws are nearly flat (g near 0), others strong.
+        let most = spans.iter().cloned().fold(0.0, f64::max);
+        let least = spans.iter().cloned().fold(255.0, f64::min);
+        assert!(most > 100.0 && least < 30.0, "spans {least}…{most}");
+    }
+
+    #[test]
     fn nonsense_strengths_are_refused() {
         for bad in [
             Photometric {
@@ -185,6 +252,10 @@ mod tests {
             },
             Photometric {
                 desaturate: 1.5,
+                ..Photometric::default()
+            },
+            Photometric {
+                gradient: -0.5,
                 ..Photometric::default()
             },
         ] {
