@@ -1,8 +1,9 @@
 //! Photometric augmentation of the (sunny) training views, so that a model
 //! trained on bright light meets overcast and dusk frames it never saw:
 //! brightness, contrast, gamma, colour temperature, saturation, blur and a
-//! gradient of light across the view, each drawn per view from the example's own generator (so a batch stays a
-//! function of its step). Fancy PCA ([`crate::fancy_pca`]) is the paper's
+//! gradient of light across the view, each drawn per view from the
+//! example's own generator (so a batch stays a function of its step).
+//! Fancy PCA ([`crate::fancy_pca`]) is the paper's
 //! colour shift; these change the light itself.
 
 use image::RgbImage;
@@ -101,21 +102,18 @@ pub fn augment(img: &RgbImage, p: &Photometric, rng: &mut impl Rng) -> RgbImage 
         0.0
     };
     // Drawn last, so that recipes without it keep their other draws.
-    let ramp = if p.gradient > 0.0 {
+    let (w, h) = (f64::from(img.width()), f64::from(img.height()));
+    let ramp = (p.gradient > 0.0).then(|| {
         let (g, theta) = (
             rng.random_range(0.0..p.gradient),
             rng.random_range(0.0..std::f64::consts::TAU),
         );
-        let (w, h) = (f64::from(img.width()), f64::from(img.height()));
-        // Per unit of x and y in pixels, so that ⟨u, p⟩ spans [−1, 1] on each axis.
+        // Per pixel along x and y, so that ⟨u, p⟩ spans [−1, 1] on each axis.
         [
             g * theta.cos() * 2.0 / w.max(1.0),
             g * theta.sin() * 2.0 / h.max(1.0),
-            g,
         ]
-    } else {
-        [0.0; 3]
-    };
+    });
     let n = f64::from(img.width() * img.height()).max(1.0);
     let mean: f64 = img
         .pixels()
@@ -125,14 +123,11 @@ pub fn augment(img: &RgbImage, p: &Photometric, rng: &mut impl Rng) -> RgbImage 
         / 255.0;
     let mut out = img.clone();
     for (x, y, px) in out.enumerate_pixels_mut() {
-        let light = if ramp[2] > 0.0 {
-            // Pixel centres, so that the ramp is symmetric about the middle.
+        // At pixel centres, so that the ramp is symmetric about the middle.
+        let light = ramp.map_or(1.0, |[rx, ry]| {
             let (fx, fy) = (f64::from(x) + 0.5, f64::from(y) + 0.5);
-            let (w, h) = (f64::from(img.width()), f64::from(img.height()));
-            (ramp[0] * (fx - w / 2.0) + ramp[1] * (fy - h / 2.0)).exp()
-        } else {
-            1.0
-        };
+            (rx * (fx - w / 2.0) + ry * (fy - h / 2.0)).exp()
+        });
         let c: [f64; 3] = std::array::from_fn(|k| {
             let v = f64::from(px.0[k]) / 255.0;
             let v = ((v - mean) * contrast + mean).clamp(0.0, 1.0);

@@ -6,9 +6,9 @@
 //!
 //! A checkpoint is a folder: `model.safetensors` (the model file format),
 //! `optimizer.bin` (burn's optimizer record), `ema.safetensors` (the
-//! average of the weights, for recipes that keep one) and `state.json` (step, the
-//! configuration's fingerprint and the order of the parameter ids the
-//! optimizer record is keyed by). It is written beside the old one and
+//! average of the weights, for recipes that keep one) and `state.json`
+//! (step, the configuration's fingerprint and the order of the parameter
+//! ids the optimizer record is keyed by). It is written beside the old one and
 //! swapped in by renames, so a kill never leaves a half-written checkpoint.
 
 use crate::step::Temperature;
