@@ -17,6 +17,11 @@ pub struct TrainArgs {
     /// (by default training resumes from it).
     #[arg(long)]
     restart: bool,
+    /// Only redraw `<out>.curve.png` from the step and validation logs
+    /// beside the model (e.g. after moving a model and its logs); no
+    /// training.
+    #[arg(long, conflicts_with = "restart")]
+    curve_only: bool,
 }
 
 /// A training recipe from its TOML file.
@@ -31,6 +36,9 @@ pub fn run(a: TrainArgs) -> Result<()> {
     let mut cfg = load_config(&a.config)?;
     if let Some(out) = a.out {
         cfg.out = out;
+    }
+    if a.curve_only {
+        return TrainLog::new(&cfg.out).redraw(&cfg.out);
     }
     eprintln!(
         "training {} epochs of {} steps ({} triplet + {} trinomial), batch {}, on {} cities from seed {} ({:?}); validating on seed {} ({:?})",
@@ -226,6 +234,22 @@ impl TrainLog {
             ],
             reference: None,
         })
+    }
+
+    /// Writes the curve of logs already on disk, refusing when there are none.
+    fn redraw(&self, out: &std::path::Path) -> Result<()> {
+        let steps = &self.files[0];
+        if steps.2.is_empty() {
+            anyhow::bail!(
+                "{}: no training steps logged (is --out the model's path?)",
+                steps.0.display()
+            );
+        }
+        let png = out.with_extension("curve.png");
+        rewag_world::export::save_png(&png, &self.curve())
+            .with_context(|| format!("writing {}", png.display()))?;
+        println!("saved {}", png.display());
+        Ok(())
     }
 
     fn finish(mut self, out: &std::path::Path) -> Result<()> {

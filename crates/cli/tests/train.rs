@@ -70,6 +70,23 @@ fn killed_training_resumes_where_it_stopped() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // `--curve-only` redraws the same curve from the logs alone.
+    let png = dir.path().join("whole.curve.png");
+    let drawn = std::fs::read(&png).unwrap();
+    std::fs::remove_file(&png).unwrap();
+    let redraw = train(&whole).arg("--curve-only").output().unwrap();
+    assert!(redraw.status.success());
+    assert!(
+        std::fs::read(&png).unwrap() == drawn,
+        "redrawn curve differs"
+    );
+    let none = train(&whole)
+        .args(["--curve-only", "--out"])
+        .arg(dir.path().join("absent.safetensors"))
+        .output()
+        .unwrap();
+    assert!(!none.status.success(), "a curve of no logs was drawn");
+    assert!(String::from_utf8_lossy(&none.stderr).contains("absent.steps.csv"));
 
     // Kill the second run a few steps after its first checkpoint.
     let cut = config(dir.path(), "cut");

@@ -31,7 +31,8 @@ pub enum Experiment {
     /// Boston-like with and without Fancy PCA in training.
     FancyPca,
     /// Retrieval on a held-out organic city (seed 303, 2 km, every tile):
-    /// recall@1, @5, @1% and hit rate for each model given, sunny and overcast.
+    /// recall@1, @5, @1% and hit rate for each model given, at the
+    /// `--fov` and in each `--condition` asked for.
     Retrieval,
 }
 
