@@ -5,9 +5,9 @@
 //!
 //!   cargo run --release -p rewag-train --example augmentations -- OUT.png [RECIPE.toml] [SEED]
 //!
-//! Each augmentation is the recipe's (default `configs/synthetic-small.toml`,
-//! whose augmentation is the shipped recipe's, drawn at its 128 × 64):
-//! the view rendered under a sun drawn from `[pairs.sun]` when it has one,
+//! Each augmentation is the recipe's (default the shipped
+//! `configs/synthetic-bins16-120m.toml`), drawn at 256 × 128 whatever the
+//! recipe's view size: the view rendered under a sun drawn from `[pairs.sun]` when it has one,
 //! then Fancy PCA and `[photometric]`, at the sunny view's FOV so that the
 //! nine line up.
 
@@ -26,7 +26,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = args.next().ok_or(usage)?;
     let recipe = args
         .next()
-        .unwrap_or_else(|| "configs/synthetic-small.toml".into());
+        .unwrap_or_else(|| "configs/synthetic-bins16-120m.toml".into());
     let seed: u64 = args.next().map_or(Ok(3), |s| s.parse())?;
     let text = std::fs::read_to_string(&recipe).map_err(|e| format!("{recipe}: {e}"))?;
     let cfg: TrainConfig = toml::from_str(&text).map_err(|e| format!("{recipe}: {e}"))?;
