@@ -26,7 +26,7 @@ for path in sys.argv[1:]:
             # the tile centred on the pose: offset (0, 0); with heading bins
             # the turn nearest the heading
             up = None if bins == 0 else (round(heading / (360 / bins)) % bins) * 360 / bins
-            tile = m.tile_descriptors([city.render_tile(e, n, 60.0, tw, "sunny", up)])[0]
+            tile = m.tile_descriptors([city.render_tile(e, n, m.tile_side, tw, "sunny", up)])[0]
             return m.similarity(img, tile, (0.0, 0.0), heading)
 
         s0 = score(psi)
