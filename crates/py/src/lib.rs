@@ -59,6 +59,21 @@ impl Model {
         (h, w)
     }
 
+    /// The side (metres) of the tiles the model's databases are made of,
+    /// as recorded in its file (the paper's 60 m for a file without one):
+    /// render tiles at this side to get its descriptors.
+    #[getter]
+    fn tile_side(&self) -> f64 {
+        self.inner.tiling_or_paper().side
+    }
+
+    /// Metres between the centres of the model's database tiles (less than
+    /// `tile_side` where they overlap).
+    #[getter]
+    fn tile_stride(&self) -> f64 {
+        self.inner.tiling_or_paper().stride
+    }
+
     /// How many turns of each tile the model describes (0: north-up tiles).
     /// With N > 0 a tile is described turned so that one of N evenly
     /// spaced headings (the first north) faces up (`City.render_tile`'s

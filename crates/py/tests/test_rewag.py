@@ -162,6 +162,8 @@ def test_descriptors_and_similarity_agree_with_the_database(model, city, db):
     # tile sides, and the shipped model's tiles are wider than their cells).
     dx, dy = offset
     side = database.tile_side
+    # A database built with the model's defaults has the model's tiling.
+    assert (model.tile_side, model.tile_stride) == (side, database.tile_stride)
     cx, cy = frame["east"] - dx * side, frame["north"] - dy * side
     tile = city.render_tile(cx, cy, side, model.tile_size[1], up_deg=up)
     ours = model.tile_descriptors(np.stack([tile]))[0]

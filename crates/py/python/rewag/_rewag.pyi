@@ -23,6 +23,12 @@ class Model:
     def tile_size(self) -> Tuple[int, int]:
         """(height, width) of the satellite tile the network takes."""
     @property
+    def tile_side(self) -> float:
+        """The side of the model's database tiles, metres (as its file records)."""
+    @property
+    def tile_stride(self) -> float:
+        """Metres between the model's database tile centres."""
+    @property
     def similarity_sigma(self) -> Optional[float]: ...
     def ground_descriptor(self, image: Image) -> npt.NDArray[np.float32]:
         """The frame's descriptor at pose u = 0 (length D)."""
