@@ -245,18 +245,22 @@ impl TrainLog {
                 steps.0.display()
             );
         }
-        let png = out.with_extension("curve.png");
-        rewag_world::export::save_png(&png, &self.curve())
-            .with_context(|| format!("writing {}", png.display()))?;
+        let png = self.save_curve(out)?;
         println!("saved {}", png.display());
         Ok(())
     }
 
-    fn finish(mut self, out: &std::path::Path) -> Result<()> {
-        self.flush();
+    /// Writes `<out>.curve.png` and returns its path.
+    fn save_curve(&self, out: &std::path::Path) -> Result<PathBuf> {
         let png = out.with_extension("curve.png");
         rewag_world::export::save_png(&png, &self.curve())
             .with_context(|| format!("writing {}", png.display()))?;
+        Ok(png)
+    }
+
+    fn finish(mut self, out: &std::path::Path) -> Result<()> {
+        self.flush();
+        self.save_curve(out)?;
         match self.error {
             Some(e) => Err(e),
             None => Ok(()),

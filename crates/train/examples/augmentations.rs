@@ -7,9 +7,9 @@
 //!
 //! Each augmentation is the recipe's (default the shipped
 //! `configs/synthetic-bins16-120m.toml`), drawn at 256 × 128 whatever the
-//! recipe's view size: the view rendered under a sun drawn from `[pairs.sun]` when it has one,
-//! then Fancy PCA and `[photometric]`, at the sunny view's FOV so that the
-//! nine line up.
+//! recipe's view size: the view rendered under a sun drawn from
+//! `[pairs.sun]` when it has one, then Fancy PCA and `[photometric]`, at
+//! the sunny view's FOV so that the nine line up.
 
 use image::{Rgb, RgbImage};
 use rand::SeedableRng;
