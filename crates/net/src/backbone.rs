@@ -1,4 +1,5 @@
-//! Backbones: a stack of 3×3 convolutions with ReLU and 2×2 max-pools.
+//! Backbones: a stack of 3×3 convolutions with ReLU, 2×2 max-pools and
+//! optional instance normalizations.
 //!
 //! VGG-16 and the small CPU backbone are the same struct with different
 //! layer lists (see [`crate::config::Backbone`]). Weight names follow
@@ -11,18 +12,27 @@ use crate::conv_block::conv_block;
 use crate::weights::{init, NamedTensors, WeightError};
 use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::nn::PaddingConfig2d;
+use burn::nn::{InstanceNorm, InstanceNormConfig, PaddingConfig2d};
 use burn::tensor::{Device, Tensor};
 
 #[derive(Module, Debug)]
 pub struct ConvStack {
     convs: Vec<Conv2d>,
+    /// The instance normalizations, in order.
+    norms: Vec<InstanceNorm>,
     /// For each convolution, whether a pool follows it.
     #[module(skip)]
     pool_after: Vec<bool>,
+    /// For each convolution, the norm that follows it (index into `norms`).
+    #[module(skip)]
+    norm_after: Vec<Option<usize>>,
     /// torchvision index of each convolution.
     #[module(skip)]
     index: Vec<usize>,
+    /// torchvision-style index of each norm (as `vgg16_bn` numbers its
+    /// batch norms among the convolutions, ReLUs and pools).
+    #[module(skip)]
+    norm_index: Vec<usize>,
 }
 
 impl ConvStack {
@@ -34,6 +44,7 @@ impl ConvStack {
         rng: &mut impl rand::Rng,
     ) -> Self {
         let (mut convs, mut pool_after, mut index) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut norms, mut norm_after, mut norm_index) = (Vec::new(), Vec::new(), Vec::new());
         let (mut ch, mut n) = (3usize, 0usize);
         for l in layers {
             match *l {
@@ -59,6 +70,7 @@ impl ConvStack {
                     conv.bias = Some(Param::from_tensor(bias));
                     convs.push(conv);
                     pool_after.push(false);
+                    norm_after.push(None);
                     index.push(n);
                     ch = out;
                     n += 2; // conv, ReLU
@@ -69,12 +81,24 @@ impl ConvStack {
                     }
                     n += 1;
                 }
+                Layer::Norm => {
+                    // `NetConfig::validate` puts a convolution before each norm.
+                    if let Some(last) = norm_after.last_mut() {
+                        *last = Some(norms.len());
+                        norms.push(InstanceNormConfig::new(ch).init(device));
+                        norm_index.push(n);
+                    }
+                    n += 1;
+                }
             }
         }
         Self {
             convs,
+            norms,
             pool_after,
+            norm_after,
             index,
+            norm_index,
         }
     }
 
@@ -82,15 +106,23 @@ impl ConvStack {
     ///
     /// Each convolution with its pool and ReLU runs as one fused block
     /// ([`conv_block`]); its values equal burn's conv2d → max_pool2d →
-    /// relu to rounding (`tests/conv_block.rs`).
+    /// relu to rounding (`tests/conv_block.rs`). A norm, where the layers
+    /// have one, follows its block.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        self.blocks().fold(x, |x, (weight, bias, pool)| {
-            conv_block(x, weight, bias, pool)
-        })
+        self.blocks()
+            .zip(&self.norm_after)
+            .fold(x, |x, ((weight, bias, pool), norm)| {
+                let x = conv_block(x, weight, bias, pool);
+                match norm {
+                    Some(j) => self.norms[*j].forward(x),
+                    None => x,
+                }
+            })
     }
 
     /// Each convolution's weight and bias (zeros when it has none) with
-    /// whether a pool follows it: the blocks [`Self::forward`] runs.
+    /// whether a pool follows it: the blocks [`Self::forward`] runs
+    /// (between them, the norms of a stack that has any).
     pub fn blocks(&self) -> impl Iterator<Item = (Tensor<4>, Tensor<1>, bool)> + '_ {
         self.convs
             .iter()
@@ -112,6 +144,11 @@ impl ConvStack {
             if let Some(b) = &conv.bias {
                 out.push1(format!("{prefix}features.{i}.bias"), b.val());
             }
+        }
+        for (norm, &i) in self.norms.iter().zip(&self.norm_index) {
+            let (gamma, beta) = norm_params(norm);
+            out.push1(format!("{prefix}features.{i}.weight"), gamma.val());
+            out.push1(format!("{prefix}features.{i}.bias"), beta.val());
         }
     }
 
@@ -138,6 +175,21 @@ impl ConvStack {
                 )?));
             }
         }
+        for (norm, &i) in self.norms.iter_mut().zip(&self.norm_index) {
+            let shape = norm_params(norm).0.val().dims();
+            let gamma = from.get1(&format!("{prefix}features.{i}.weight"), shape, device)?;
+            let beta = from.get1(&format!("{prefix}features.{i}.bias"), shape, device)?;
+            norm.gamma = Some(Param::from_tensor(gamma));
+            norm.beta = Some(Param::from_tensor(beta));
+        }
         Ok(())
+    }
+}
+
+/// A norm's scale and shift; [`ConvStack::new`] makes every norm affine.
+fn norm_params(norm: &InstanceNorm) -> (&Param<Tensor<1>>, &Param<Tensor<1>>) {
+    match (&norm.gamma, &norm.beta) {
+        (Some(g), Some(b)) => (g, b),
+        _ => unreachable!("ConvStack makes every norm with a scale and shift"),
     }
 }

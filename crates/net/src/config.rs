@@ -3,12 +3,21 @@
 use serde::{Deserialize, Serialize};
 
 /// The layers of a backbone: 3×3 convolutions (padding 1, each followed by
-/// ReLU) given by their output channels, and 2×2 max-pools (stride 2).
+/// ReLU) given by their output channels, 2×2 max-pools (stride 2), and
+/// instance normalizations with a learned scale and shift per channel.
+///
+/// A `Norm` acts on the output of the convolution before it, after that
+/// convolution's ReLU and pool (they run as one fused block), so in a list
+/// it follows the pool when there is one: `conv, pool, norm`. Normalizing
+/// each image's feature maps by their own mean and spread removes what a
+/// change of light does to a filter's overall response (IBN-Net, Pan et
+/// al. 2018); docs/experiments/instance-norm.md.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Layer {
     Conv(usize),
     Pool,
+    Norm,
 }
 
 /// Which backbone (both have the same interface: image in, C×H×W out).
@@ -62,7 +71,7 @@ impl Backbone {
             .rev()
             .find_map(|l| match l {
                 Layer::Conv(c) => Some(*c),
-                Layer::Pool => None,
+                Layer::Pool | Layer::Norm => None,
             })
             .unwrap_or(3)
     }
@@ -80,6 +89,7 @@ impl Backbone {
                     ch = out;
                 }
                 Layer::Pool => (h, w) = (h / 2, w / 2),
+                Layer::Norm => {}
             }
         }
         total
@@ -388,10 +398,14 @@ impl NetConfig {
         let mut conv = 0.0;
         let mut cin = 3.0;
         for l in self.backbone.layers() {
-            if let Layer::Conv(c) = l {
-                let c = c as f64;
-                conv += cin * c * 9.0 + c;
-                cin = c;
+            match l {
+                Layer::Conv(c) => {
+                    let c = c as f64;
+                    conv += cin * c * 9.0 + c;
+                    cin = c;
+                }
+                Layer::Norm => conv += 2.0 * cin,
+                Layer::Pool => {}
             }
         }
         let r = self.backbone.reduction() as f64;
@@ -425,6 +439,24 @@ impl NetConfig {
             _ => None,
         }) {
             return Err(format!("a convolution of {c} channels: 1 to 4,096"));
+        }
+        for (i, l) in layers.iter().enumerate() {
+            let before = i.checked_sub(1).map(|j| layers[j]);
+            let after = layers.get(i + 1).copied();
+            let conv_before = layers[..i].iter().any(|l| matches!(l, Layer::Conv(_)));
+            if *l == Layer::Norm
+                && !(conv_before && matches!(before, Some(Layer::Conv(_) | Layer::Pool)))
+            {
+                return Err(format!(
+                    "layer {i} is a norm after {before:?}: a norm follows a convolution or its pool"
+                ));
+            }
+            if *l == Layer::Norm && after == Some(Layer::Pool) {
+                return Err(format!(
+                    "layer {i} is a norm before a pool: the pool runs with the convolution, \
+                     so the norm must follow it (conv, pool, norm)"
+                ));
+            }
         }
         if self.heading_bins > 360 {
             return Err(format!(
