@@ -12,13 +12,18 @@ use rand::Rng;
 use rayon::prelude::*;
 use rewag_geo::Enu;
 use rewag_net::{preprocess, Model};
-use rewag_world::City;
+use rewag_world::{turn_square, City, Condition};
 
 /// The hard-negative pool of one epoch: tiles of the training cities
 /// (centred near roads, or anywhere with `mining_anywhere`), with the
 /// current model's descriptors.
 pub struct Pool {
     pub(crate) tiles: Vec<(usize, Enu, RgbImage)>,
+    /// For a model with heading bins, each tile's render wide enough to
+    /// turn ([`City::square_for_turns`]): a mined negative is then turned
+    /// from it, byte for byte the tile [`tile_up`] would render, without a
+    /// render per example and step. Empty for a north-up model.
+    pub(crate) wide: Vec<RgbImage>,
     /// [tiles, D], unit rows.
     descriptors: Tensor<2>,
 }
@@ -44,6 +49,16 @@ impl Pool {
             })
             .collect();
         let c = &model.config;
+        let wide = if c.heading_bins > 0 {
+            tiles
+                .par_iter()
+                .map(|(city, centre, _)| {
+                    cities[*city].square_for_turns(*centre, t, cfg.pairs.tile_px, Condition::Sunny)
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         let mut descriptors = Vec::with_capacity(tiles.len() * c.descriptor_dim());
         for chunk in tiles.chunks(64) {
             let refs: Vec<&RgbImage> = chunk.iter().map(|(_, _, img)| img).collect();
@@ -53,7 +68,11 @@ impl Pool {
             TensorData::new(descriptors, [tiles.len(), c.descriptor_dim()]),
             &model.device,
         );
-        Self { tiles, descriptors }
+        Self {
+            tiles,
+            wide,
+            descriptors,
+        }
     }
 
     /// Replaces each example's hard negative by the pool tile of its own
@@ -123,9 +142,10 @@ impl Pool {
                 let (pc, centre, image) = &self.tiles[j];
                 // The pool is north-up; a turned example's negative is turned
                 // as its other tiles are.
-                ex.hard = Some(match ex.up {
-                    None => image.clone(),
-                    Some(_) => tile_up(&cities[*pc], &cfg.pairs, *centre, ex.up),
+                ex.hard = Some(match (ex.up, self.wide.get(j)) {
+                    (None, _) => image.clone(),
+                    (Some(up), Some(wide)) => turn_square(wide, cfg.pairs.tile_px, up),
+                    (Some(_), None) => tile_up(&cities[*pc], &cfg.pairs, *centre, ex.up),
                 });
             }
         }
@@ -138,4 +158,57 @@ fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
         .as_slice::<f32>()
         .expect("f32")
         .to_vec()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Pool;
+    use crate::sampling::{seeded, StepInput};
+    use crate::trainer::{ExampleSource, TrainConfig};
+
+    /// A mined negative turned from the pool's wide render is, byte for
+    /// byte, the tile rendered for it at its example's heading bin.
+    #[test]
+    fn a_turned_negative_from_the_pool_equals_the_one_rendered() {
+        let mut net = rewag_net::NetConfig::tiny();
+        net.heading_bins = 4;
+        let cfg = TrainConfig {
+            batch: 6,
+            mining_pool: 24,
+            net: net.clone(),
+            city: rewag_world::CityConfig {
+                size: 800.0,
+                ..TrainConfig::default().city
+            },
+            pairs: crate::pairs::PairConfig {
+                tile_px: 32,
+                ground_size: [32, 16],
+                ..Default::default()
+            },
+            ..TrainConfig::default()
+        };
+        let model = rewag_net::Model::new(net, &burn::tensor::Device::flex(), 1).unwrap();
+        let source = ExampleSource::open(&cfg).unwrap();
+        let ExampleSource::Cities(cities) = &source else {
+            unreachable!("synthetic recipe")
+        };
+        let pool = Pool::draw(&model, cities, &cfg, 0);
+        assert_eq!(pool.wide.len(), pool.tiles.len());
+        let mine = |pool: &Pool| {
+            let mut input = StepInput::render(&cfg, &source, 3).unwrap();
+            pool.mine(&model, cities, &mut input.batch, &cfg, &mut seeded(1, 3, 3));
+            input.batch
+        };
+        let turned = mine(&pool);
+        let rendered = mine(&Pool {
+            wide: Vec::new(),
+            ..pool
+        });
+        assert!(turned
+            .iter()
+            .all(|(_, e)| e.up.is_some() && e.hard.is_some()));
+        for ((_, a), (_, b)) in turned.iter().zip(&rendered) {
+            assert_eq!(a.hard, b.hard);
+        }
+    }
 }

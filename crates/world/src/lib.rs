@@ -182,6 +182,21 @@ impl City {
         ups: &[f64],
         condition: Condition,
     ) -> Vec<RgbImage> {
+        let wide = self.square_for_turns(centre, side, px, condition);
+        ups.iter().map(|&up| turn_square(&wide, px, up)).collect()
+    }
+
+    /// The one render [`Self::squares_turned`] resamples: the square of
+    /// [`Self::square`] with a margin wide enough for every turn's corners.
+    /// Keep it to turn the same square again later ([`turn_square`])
+    /// without rendering it again.
+    pub fn square_for_turns(
+        &self,
+        centre: Enu,
+        side: f64,
+        px: u32,
+        condition: Condition,
+    ) -> RgbImage {
         // Whole pixels of margin keep the grid of turn 0 on the render's.
         let margin = (f64::from(px) * (std::f64::consts::SQRT_2 - 1.0) / 2.0).ceil() as u32 + 1;
         let wide = px + 2 * margin;
@@ -191,8 +206,7 @@ impl City {
             width: wide,
             height: wide,
         };
-        let src = self.overhead(&view, condition);
-        ups.iter().map(|&up| raster::turned(&src, px, up)).collect()
+        self.overhead(&view, condition)
     }
 
     /// A pinhole street view.
@@ -260,4 +274,11 @@ impl City {
         }
         img
     }
+}
+
+/// A square of [`City::square_for_turns`] (made for `px` pixels) turned so
+/// that the heading `up` (radians clockwise from north) faces its top:
+/// exactly the image [`City::squares_turned`] gives for that heading.
+pub fn turn_square(wide: &RgbImage, px: u32, up: f64) -> RgbImage {
+    raster::turned(wide, px, up)
 }
