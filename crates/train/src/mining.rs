@@ -75,6 +75,17 @@ impl Pool {
         }
     }
 
+    /// The same pool without its wide renders, so that each mined turned
+    /// negative is rendered afresh (what mining did before session 37):
+    /// the reference `rewag bench train` times mining against.
+    pub fn rendering_each_negative(&self) -> Self {
+        Self {
+            tiles: self.tiles.clone(),
+            wide: Vec::new(),
+            descriptors: self.descriptors.clone(),
+        }
+    }
+
     /// Replaces each example's hard negative by the pool tile of its own
     /// city it scores highest (at a random in-tile offset, as a particle
     /// there would see it), among tiles at least a tile side from its pose.
@@ -200,10 +211,7 @@ mod tests {
             input.batch
         };
         let turned = mine(&pool);
-        let rendered = mine(&Pool {
-            wide: Vec::new(),
-            ..pool
-        });
+        let rendered = mine(&pool.rendering_each_negative());
         assert!(turned
             .iter()
             .all(|(_, e)| e.up.is_some() && e.hard.is_some()));

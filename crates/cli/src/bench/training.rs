@@ -208,5 +208,42 @@ pub fn run(a: TrainBenchArgs) -> Result<()> {
         1e3 / net_ms,
         1e3 / whole_ms
     );
+    if let (Some(pool), ExampleSource::Cities(cities)) = (&pool, &source) {
+        if cfg.net.heading_bins > 0 {
+            mining_reference(&cfg, &source, cities, pool, &model, a.steps)?;
+        }
+    }
+    Ok(())
+}
+
+/// Mining as training does it (each turned negative resampled from the
+/// pool's wide render) against the reference that renders each one afresh,
+/// alternately on the same steps' examples.
+fn mining_reference(
+    cfg: &rewag_train::trainer::TrainConfig,
+    source: &ExampleSource,
+    cities: &[rewag_world::City],
+    pool: &Pool,
+    model: &Model,
+    steps: usize,
+) -> Result<()> {
+    use rand::SeedableRng;
+    let plain = inference_copy(model);
+    let each = pool.rendering_each_negative();
+    let (mut turned, mut rendered) = (Vec::new(), Vec::new());
+    for step in 0..steps {
+        for (p, times) in [(pool, &mut turned), (&each, &mut rendered)] {
+            let mut input = StepInput::render(cfg, source, step)?;
+            let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(step as u64);
+            let t = Instant::now();
+            p.mine(&plain, cities, &mut input.batch, cfg, &mut rng);
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    let (turned, rendered) = (median(turned), median(rendered));
+    println!(
+        "mining, median ms: {turned:.1} turning each negative from the pool's wide render, {rendered:.1} rendering it afresh (the reference): {:.2}×",
+        rendered / turned
+    );
     Ok(())
 }
