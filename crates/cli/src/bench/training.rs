@@ -232,11 +232,12 @@ fn mining_reference(
     let each = pool.rendering_each_negative();
     let (mut turned, mut rendered) = (Vec::new(), Vec::new());
     for step in 0..steps {
+        let input = StepInput::render(cfg, source, step)?;
         for (p, times) in [(pool, &mut turned), (&each, &mut rendered)] {
-            let mut input = StepInput::render(cfg, source, step)?;
+            let mut batch = input.batch.clone();
             let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(step as u64);
             let t = Instant::now();
-            p.mine(&plain, cities, &mut input.batch, cfg, &mut rng);
+            p.mine(&plain, cities, &mut batch, cfg, &mut rng);
             times.push(t.elapsed().as_secs_f64() * 1e3);
         }
     }
