@@ -71,7 +71,7 @@ pub fn build_db(
     tile_px: Option<u32>,
     batch: usize,
 ) -> Result<Database> {
-    let tile_px = tile_px.unwrap_or(model.config.sat_size[1] as u32);
+    let tile_px = tile_px.unwrap_or(model.config.tile_px());
     build(
         out,
         model,

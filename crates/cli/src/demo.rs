@@ -107,7 +107,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         &model.hash()[..12]
     ));
     let mut source = CitySource { city: &city };
-    let tile_px = model.config.sat_size[1] as u32;
+    let tile_px = model.config.tile_px();
     let db = match rewag_db::built(&db_path, &model, &source, &grid, tile_px) {
         Some(db) => {
             eprintln!(

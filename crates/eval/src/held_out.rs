@@ -29,7 +29,7 @@ impl HeldOutCity {
 
     /// `model`'s descriptors of every tile.
     pub fn tiles(&self, model: &Model) -> Vec<f32> {
-        let px = model.config.sat_size[1] as u32;
+        let px = model.config.tile_px();
         rewag_train::eval::tile_descriptors(model, &self.city, &self.grid, px, 64)
     }
 

@@ -417,7 +417,7 @@ impl Settings {
             &model.hash()[..12]
         ));
         let options = BuildOptions {
-            tile_px: model.config.sat_size[1] as u32,
+            tile_px: model.config.tile_px(),
             batch: 64,
         };
         let mut source = rewag_data::sources::CitySource { city };

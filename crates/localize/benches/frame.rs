@@ -61,7 +61,7 @@ fn bench_frame(c: &mut Criterion) {
             &mut CitySource { city: &city },
             TileGrid::with_stride(*city.area(), 60.0, stride).unwrap(),
             BuildOptions {
-                tile_px: model.config.sat_size[1] as u32,
+                tile_px: model.config.tile_px(),
                 batch: 64,
             },
             |_| {},

@@ -266,10 +266,23 @@ pub struct NetConfig {
     /// so that models without it keep their hash.)
     #[serde(default, skip_serializing_if = "is_zero")]
     pub heading_bins: usize,
+    /// 0: the tile branch sees each (turned) tile as it is. A > 0, with
+    /// heading bins: it sees the sector in front of the tile's centre, A
+    /// degrees either side of the heading facing up, out to the tile's
+    /// edge, resampled to `sat_size` with the bearing across the columns
+    /// and the distance up the rows, far at the top — the layout of a
+    /// ground view ([`crate::preprocess::sector`]). (Left out of the
+    /// serialized config when 0, so that models without it keep their hash.)
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub tile_sector_deg: f64,
 }
 
 fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+fn is_zero_f64(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// A pose as a turned tile sees it ([`NetConfig::tile_pose`]).
@@ -337,6 +350,7 @@ impl NetConfig {
             ground_size: [320, 160],
             normalization: Normalization::ImageNet,
             heading_bins: 0,
+            tile_sector_deg: 0.0,
         }
     }
 
@@ -350,6 +364,7 @@ impl NetConfig {
             ground_size: [128, 64],
             normalization: Normalization::ImageNet,
             heading_bins: 0,
+            tile_sector_deg: 0.0,
         }
     }
 
@@ -367,7 +382,15 @@ impl NetConfig {
             ground_size: [16, 32],
             normalization: Normalization::ImageNet,
             heading_bins: 0,
+            tile_sector_deg: 0.0,
         }
+    }
+
+    /// The side (pixels) of the square tiles the model describes:
+    /// `sat_size`'s width, which is also its input's with a tile sector
+    /// ([`Self::tile_sector_deg`]: the input is the sector resampled).
+    pub fn tile_px(&self) -> u32 {
+        self.sat_size[1] as u32
     }
 
     /// Feature-map positions P of the satellite and ground branches.
@@ -464,6 +487,17 @@ impl NetConfig {
                 self.heading_bins
             ));
         }
+        let a = self.tile_sector_deg;
+        if !(a.is_finite() && (0.0..=180.0).contains(&a)) {
+            return Err(format!(
+                "tile_sector_deg {a}: 0 (the whole tile) or a half-angle in (0, 180]"
+            ));
+        }
+        if a > 0.0 && self.heading_bins == 0 {
+            return Err(format!(
+                "tile_sector_deg {a} needs heading bins: the sector lies in front of the heading that faces up"
+            ));
+        }
         if self.heads > 256 {
             return Err(format!("{} heads: at most 256", self.heads));
         }
@@ -539,6 +573,37 @@ mod tests {
 mod bin_tests {
     use super::{heading_bin, NetConfig};
     use std::f64::consts::{FRAC_PI_2, PI, TAU};
+
+    #[test]
+    fn a_tile_sector_needs_heading_bins_and_a_half_angle() {
+        let binned = NetConfig {
+            heading_bins: 8,
+            tile_sector_deg: 60.0,
+            ..NetConfig::tiny()
+        };
+        assert_eq!(binned.validate(), Ok(()));
+        let north_up = NetConfig {
+            heading_bins: 0,
+            ..binned.clone()
+        };
+        assert!(north_up.validate().unwrap_err().contains("heading bins"));
+        for a in [-1.0, 181.0, f64::NAN] {
+            let bad = NetConfig {
+                tile_sector_deg: a,
+                ..binned.clone()
+            };
+            assert!(
+                bad.validate().unwrap_err().contains("tile_sector_deg"),
+                "{a}"
+            );
+        }
+        // Left out of the serialized config at 0, so older hashes hold.
+        let plain = serde_json::to_string(&NetConfig::tiny()).unwrap();
+        assert!(!plain.contains("tile_sector_deg"));
+        assert!(serde_json::to_string(&binned)
+            .unwrap()
+            .contains("tile_sector_deg"));
+    }
 
     #[test]
     fn a_pose_is_scored_in_the_nearest_turn_in_its_axes() {

@@ -137,12 +137,7 @@ impl Model {
     /// model's input), row-major [tiles × D]: what a database stores.
     pub fn tile_descriptors(&self, tiles: &[&image::RgbImage]) -> Vec<f32> {
         let c = &self.config;
-        let d = self.satellite(crate::preprocess::batch(
-            tiles,
-            c.sat_size,
-            c.normalization,
-            &self.device,
-        ));
+        let d = self.satellite(crate::preprocess::tiles(tiles, c, &self.device));
         flat(d)
     }
 

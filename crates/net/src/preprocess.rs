@@ -1,6 +1,6 @@
 //! Images to network input.
 
-use crate::config::Normalization;
+use crate::config::{NetConfig, Normalization};
 use burn::tensor::{Device, Tensor, TensorData};
 use image::RgbImage;
 
@@ -76,4 +76,104 @@ pub fn batch(
     let [h, w] = size;
     let data: Vec<f32> = images.iter().flat_map(|img| chw(img, size, norm)).collect();
     Tensor::from_data(TensorData::new(data, [images.len(), 3, h, w]), device)
+}
+
+/// The tile branch's input batch [B, 3, H, W] of `config.sat_size`: each
+/// tile as it is, or its sector in front ([`sector`]) with
+/// `config.tile_sector_deg`.
+pub fn tiles(tiles: &[&RgbImage], config: &NetConfig, device: &Device) -> Tensor<4> {
+    let a = config.tile_sector_deg;
+    if a <= 0.0 {
+        return batch(tiles, config.sat_size, config.normalization, device);
+    }
+    let sectors: Vec<RgbImage> = tiles
+        .iter()
+        .map(|t| sector(t, a, config.sat_size))
+        .collect();
+    let refs: Vec<&RgbImage> = sectors.iter().collect();
+    batch(&refs, config.sat_size, config.normalization, device)
+}
+
+/// The sector of a square tile in front of its centre, `half_angle_deg`
+/// either side of straight up, out to the middle of its edges, as an
+/// image of [height, width]: column c looks along the bearing
+/// −A + 2A·(c + ½)/width from up (clockwise, so left to right as in a
+/// ground view), row r at the distance 1 − (r + ½)/height of the half
+/// side from the centre (far at the top, near at the bottom, as the
+/// ground before a camera). Bilinear, edge pixels repeated.
+pub fn sector(tile: &RgbImage, half_angle_deg: f64, [height, width]: [usize; 2]) -> RgbImage {
+    let (tw, th) = (f64::from(tile.width()), f64::from(tile.height()));
+    let a = half_angle_deg.to_radians();
+    let directions: Vec<(f64, f64)> = (0..width)
+        .map(|c| (-a + 2.0 * a * (c as f64 + 0.5) / width as f64).sin_cos())
+        .collect();
+    RgbImage::from_fn(width as u32, height as u32, |c, r| {
+        let d = 1.0 - (f64::from(r) + 0.5) / height as f64;
+        let (sin, cos) = directions[c as usize];
+        // Pixel k of the tile covers [k, k + 1): its centre is at k + ½.
+        let x = tw / 2.0 * (1.0 + d * sin) - 0.5;
+        let y = th / 2.0 * (1.0 - d * cos) - 0.5;
+        image::Rgb(bilinear(tile, x, y))
+    })
+}
+
+/// `img` at the fractional pixel (x, y), pixel centres at whole numbers.
+fn bilinear(img: &RgbImage, x: f64, y: f64) -> [u8; 3] {
+    let (w, h) = (img.width() as i64, img.height() as i64);
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let at = |i: i64, j: i64| {
+        img.get_pixel(i.clamp(0, w - 1) as u32, j.clamp(0, h - 1) as u32)
+            .0
+    };
+    let (i, j) = (x0 as i64, y0 as i64);
+    let (p00, p10, p01, p11) = (at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1));
+    std::array::from_fn(|k| {
+        let top = f64::from(p00[k]) * (1.0 - fx) + f64::from(p10[k]) * fx;
+        let bottom = f64::from(p01[k]) * (1.0 - fx) + f64::from(p11[k]) * fx;
+        (top * (1.0 - fy) + bottom * fy).round().clamp(0.0, 255.0) as u8
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sector;
+    use image::{Rgb, RgbImage};
+
+    /// A 64-px tile whose red is its column and green its row (×4).
+    fn coordinates() -> RgbImage {
+        RgbImage::from_fn(64, 64, |x, y| Rgb([(x * 4) as u8, (y * 4) as u8, 0]))
+    }
+
+    #[test]
+    fn a_sector_looks_up_the_tile_from_its_centre() {
+        let tile = coordinates();
+        let s = sector(&tile, 90.0, [16, 33]);
+        assert_eq!(s.dimensions(), (33, 16));
+        let px = |c: u32, r: u32| s.get_pixel(c, r).0;
+        // The middle column looks straight up: the tile's middle column
+        // (x ≈ 31.5 → red ≈ 126), from near its top edge (far, row 0) to
+        // near its centre (row 15).
+        let [red, top, _] = px(16, 0);
+        assert!((red as i32 - 126).abs() <= 2, "red {red}");
+        assert!(top <= 8, "green {top}: the top row is the far edge");
+        let [_, near, _] = px(16, 15);
+        assert!(
+            (near as i32 - 126).abs() <= 10,
+            "green {near}: near the centre"
+        );
+        // At ±90° the sector looks along the middle row: left (x small)
+        // in the first column, right (x large) in the last.
+        let [left, g_left, _] = px(0, 0);
+        let [right, g_right, _] = px(32, 0);
+        assert!(left <= 12 && right >= 240, "left {left}, right {right}");
+        assert!((g_left as i32 - 126).abs() <= 12 && (g_right as i32 - 126).abs() <= 12);
+        // Narrower sectors see less of the sides.
+        let narrow = sector(&tile, 30.0, [16, 33]);
+        let [left30, ..] = narrow.get_pixel(0, 0).0;
+        assert!(
+            left30 > 60 && left30 < 126,
+            "a 30° half-angle: red {left30}"
+        );
+    }
 }

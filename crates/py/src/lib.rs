@@ -55,8 +55,8 @@ impl Model {
     /// tiles at this size to get a database's descriptors exactly.
     #[getter]
     fn tile_size(&self) -> (usize, usize) {
-        let [h, w] = self.inner.config.sat_size;
-        (h, w)
+        let px = self.inner.config.tile_px() as usize;
+        (px, px)
     }
 
     /// The side (metres) of the tiles the model's databases are made of,

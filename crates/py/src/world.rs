@@ -208,7 +208,7 @@ pub fn build_db(
         .map_err(|e| PyValueError::new_err(format!("tile_stride: {e}")))?;
     let (m, c) = (&model.inner, &city.inner);
     let options = rewag_db::BuildOptions {
-        tile_px: m.config.sat_size[1] as u32,
+        tile_px: m.config.tile_px(),
         batch,
     };
     let mut callback_error: Option<PyErr> = None;

@@ -26,6 +26,9 @@ pub struct Pool {
     pub(crate) wide: Vec<RgbImage>,
     /// [tiles, D], unit rows.
     descriptors: Tensor<2>,
+    /// With `TrainConfig::mining_turns`: every tile's unit descriptor in
+    /// each turn of the model, [turn][tile][D] row-major; empty otherwise.
+    turned: Vec<f32>,
 }
 
 impl Pool {
@@ -41,9 +44,13 @@ impl Pool {
                     return (c, a.centre, a.image);
                 }
                 let p = road_position(&cities[c], &mut rng);
-                let centre = Enu::new(
-                    p.x + rng.random_range(-0.5..0.5) * t,
-                    p.y + rng.random_range(-0.5..0.5) * t,
+                let centre = cities[c].snap_tile_centre(
+                    Enu::new(
+                        p.x + rng.random_range(-0.5..0.5) * t,
+                        p.y + rng.random_range(-0.5..0.5) * t,
+                    ),
+                    t,
+                    cfg.pairs.tile_px,
                 );
                 (c, centre, tile(&cities[c], &cfg.pairs, centre))
             })
@@ -68,10 +75,23 @@ impl Pool {
             TensorData::new(descriptors, [tiles.len(), c.descriptor_dim()]),
             &model.device,
         );
+        let mut turned = Vec::new();
+        if cfg.mining_turns && c.heading_bins > 0 {
+            let px = cfg.pairs.tile_px;
+            for up in c.turn_ups() {
+                for chunk in wide.chunks(64) {
+                    let images: Vec<RgbImage> =
+                        chunk.par_iter().map(|w| turn_square(w, px, up)).collect();
+                    let refs: Vec<&RgbImage> = images.iter().collect();
+                    turned.extend(model.tile_descriptors(&refs));
+                }
+            }
+        }
         Self {
             tiles,
             wide,
             descriptors,
+            turned,
         }
     }
 
@@ -83,6 +103,7 @@ impl Pool {
             tiles: self.tiles.clone(),
             wide: Vec::new(),
             descriptors: self.descriptors.clone(),
+            turned: self.turned.clone(),
         }
     }
 
@@ -115,13 +136,21 @@ impl Pool {
         let basis = view_basis(model, features.reshape([b, ch, h * w]));
         let gram = values(basis.clone().matmul(basis.clone().swap_dims(1, 2)));
         let n = self.tiles.len();
-        let coef = values(
-            basis
-                .reshape([b * e, c.descriptor_dim()])
-                .matmul(self.descriptors.clone().transpose()),
-        ); // [B·e, tiles]
+        let dim = c.descriptor_dim();
+        // Scored in each example's own turn: the views' basis rows on the
+        // host, each mixed at the example's pose and dotted with the
+        // pool's descriptors in that turn. Otherwise every view against
+        // every north-up tile at once.
+        let (rows_host, coef) = if self.turned.is_empty() {
+            let coef = basis
+                .reshape([b * e, dim])
+                .matmul(self.descriptors.clone().transpose());
+            (Vec::new(), values(coef)) // [B·e, tiles]
+        } else {
+            (values(basis), Vec::new()) // [B, e, D]
+        };
         for (i, (city, ex)) in batch.iter_mut().enumerate() {
-            let (_, u) = c.encode_pose(
+            let (bin, u) = c.encode_pose(
                 ex.heading,
                 rng.random_range(-0.5..0.5),
                 rng.random_range(-0.5..0.5),
@@ -132,7 +161,21 @@ impl Pool {
                 .map(|r| ut[r] * (0..e).map(|s| g[r * e + s] * ut[s]).sum::<f32>())
                 .sum();
             let norm = q.sqrt().max(1e-12);
-            let rows = &coef[i * e * n..(i + 1) * e * n];
+            let score: Box<dyn Fn(usize) -> f32> = if self.turned.is_empty() {
+                let rows = &coef[i * e * n..(i + 1) * e * n];
+                let ut = ut.clone();
+                Box::new(move |j| (0..e).map(|r| ut[r] * rows[r * n + j]).sum())
+            } else {
+                let basis = &rows_host[i * e * dim..(i + 1) * e * dim];
+                let v: Vec<f32> = (0..dim)
+                    .map(|k| (0..e).map(|r| ut[r] * basis[r * dim + k]).sum())
+                    .collect();
+                let turn = &self.turned[bin * n * dim..(bin + 1) * n * dim];
+                Box::new(move |j| {
+                    let s = &turn[j * dim..(j + 1) * dim];
+                    v.iter().zip(s).map(|(a, b)| a * b).sum()
+                })
+            };
             let best = self
                 .tiles
                 .iter()
@@ -144,15 +187,12 @@ impl Pool {
                             .max((centre.y - ex.position.y).abs())
                             >= t
                 })
-                .map(|(j, _)| {
-                    let num: f32 = (0..e).map(|r| ut[r] * rows[r * n + j]).sum();
-                    (j, num / norm)
-                })
+                .map(|(j, _)| (j, score(j) / norm))
                 .max_by(|a, b| a.1.total_cmp(&b.1));
             if let Some((j, _)) = best {
                 let (pc, centre, image) = &self.tiles[j];
-                // The pool is north-up; a turned example's negative is turned
-                // as its other tiles are.
+                // The pool's tiles are north-up; a turned example's negative
+                // is turned as its other tiles are.
                 ex.hard = Some(match (ex.up, self.wide.get(j)) {
                     (None, _) => image.clone(),
                     (Some(up), Some(wide)) => turn_square(wide, cfg.pairs.tile_px, up),
@@ -176,17 +216,16 @@ mod tests {
     use super::Pool;
     use crate::sampling::{seeded, StepInput};
     use crate::trainer::{ExampleSource, TrainConfig};
+    use rand::Rng;
 
-    /// A mined negative turned from the pool's wide render is, byte for
-    /// byte, the tile rendered for it at its example's heading bin.
-    #[test]
-    fn a_turned_negative_from_the_pool_equals_the_one_rendered() {
+    /// A small recipe of a tiny 4-bin model, 6 examples, a pool of 24.
+    fn binned_recipe() -> TrainConfig {
         let mut net = rewag_net::NetConfig::tiny();
         net.heading_bins = 4;
-        let cfg = TrainConfig {
+        TrainConfig {
             batch: 6,
             mining_pool: 24,
-            net: net.clone(),
+            net,
             city: rewag_world::CityConfig {
                 size: 800.0,
                 ..TrainConfig::default().city
@@ -197,8 +236,93 @@ mod tests {
                 ..Default::default()
             },
             ..TrainConfig::default()
+        }
+    }
+
+    /// With `mining_turns`, each example's mined negative is the pool tile
+    /// of its city (a tile side or more from its pose) that the model
+    /// scores highest turned to the example's heading bin, at the offset
+    /// mining draws: checked against each candidate described afresh and
+    /// scored through the localizer's shortcut.
+    #[test]
+    fn mining_in_the_examples_turn_takes_the_best_turned_tile() {
+        use rewag_net::preprocess;
+        use rewag_net::shortcut::FrameScorer;
+        let cfg = TrainConfig {
+            mining_turns: true,
+            ..binned_recipe()
         };
-        let model = rewag_net::Model::new(net, &burn::tensor::Device::flex(), 1).unwrap();
+        let mut model =
+            rewag_net::Model::new(cfg.net.clone(), &burn::tensor::Device::flex(), 1).unwrap();
+        // Head weights large enough for the pose to matter.
+        let head = &mut model.net.ground_head;
+        head.w1 = burn::module::Param::from_tensor((head.w1.val() * 60.0).detach());
+        let source = ExampleSource::open(&cfg).unwrap();
+        let ExampleSource::Cities(cities) = &source else {
+            unreachable!("synthetic recipe")
+        };
+        let pool = Pool::draw(&model, cities, &cfg, 0);
+        assert_eq!(pool.turned.len(), 4 * 24 * model.config.descriptor_dim());
+        let mut batch = StepInput::render(&cfg, &source, 2).unwrap().batch;
+        pool.mine(&model, cities, &mut batch, &cfg, &mut seeded(1, 3, 2));
+        let mut offsets = seeded(1, 3, 2);
+        let c = &model.config;
+        let t = cfg.pairs.tile_side;
+        let mut differs = 0;
+        for (city, ex) in &batch {
+            let (dx, dy) = (
+                offsets.random_range(-0.5..0.5),
+                offsets.random_range(-0.5..0.5),
+            );
+            let (bin, u) = c.encode_pose(ex.heading, dx, dy);
+            let up = ex.up.expect("binned");
+            assert!((up - c.turn_ups()[bin]).abs() < 1e-12);
+            let image =
+                preprocess::batch(&[&ex.ground], c.ground_size, c.normalization, &model.device);
+            let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image)));
+            let candidates: Vec<usize> = (0..pool.tiles.len())
+                .filter(|&j| {
+                    let (pc, centre, _) = &pool.tiles[j];
+                    pc == city
+                        && (centre.x - ex.position.x)
+                            .abs()
+                            .max((centre.y - ex.position.y).abs())
+                            >= t
+                })
+                .collect();
+            let score = |tile: &image::RgbImage| {
+                scorer.similarity(&scorer.tile(&model.tile_descriptors(&[tile])), u)
+            };
+            let turned = |j: usize| rewag_world::turn_square(&pool.wide[j], cfg.pairs.tile_px, up);
+            let argmax = |f: &dyn Fn(usize) -> f32| {
+                *candidates
+                    .iter()
+                    .max_by(|&&a, &&b| f(a).total_cmp(&f(b)))
+                    .expect("candidates")
+            };
+            let best = argmax(&|j| score(&turned(j)));
+            assert_eq!(
+                ex.hard.as_ref(),
+                Some(&turned(best)),
+                "the best tile in the example's turn"
+            );
+            // The north-up score picks another tile for some examples.
+            let north = argmax(&|j| score(&pool.tiles[j].2));
+            differs += usize::from(north != best);
+        }
+        assert!(
+            differs > 0,
+            "north-up scores pick the same tiles: the test shows nothing"
+        );
+    }
+
+    /// A mined negative turned from the pool's wide render is, byte for
+    /// byte, the tile rendered for it at its example's heading bin.
+    #[test]
+    fn a_turned_negative_from_the_pool_equals_the_one_rendered() {
+        let cfg = binned_recipe();
+        let model =
+            rewag_net::Model::new(cfg.net.clone(), &burn::tensor::Device::flex(), 1).unwrap();
         let source = ExampleSource::open(&cfg).unwrap();
         let ExampleSource::Cities(cities) = &source else {
             unreachable!("synthetic recipe")

@@ -371,7 +371,12 @@ pub fn example_at(
         |offset: [f64; 2]| Enu::new(position.x - offset[0] * t, position.y - offset[1] * t);
     let tile_at = |offset: [f64; 2]| tile_up(city, cfg, centre(offset), up);
     let r = cfg.positive_reach;
-    let positive_offset = [rng.random_range(-r..r), rng.random_range(-r..r)];
+    let positive_offset = snapped_offset(
+        city,
+        cfg,
+        position,
+        [rng.random_range(-r..r), rng.random_range(-r..r)],
+    );
     let semi_offset = loop {
         let o: [f64; 2] = [rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)];
         // Off-centre: beyond the default positive's quarter tile, whatever
@@ -408,6 +413,31 @@ pub fn example_at(
         up,
         turned,
     }
+}
+
+/// The in-tile offset nearest `offset` whose tile the city cuts from its
+/// orthophoto instead of rendering (`City::snap_tile_centre`): within half
+/// a pixel each axis, and a pixel further in where that would leave the
+/// positive reach. `offset` itself for a city without one.
+fn snapped_offset(city: &City, cfg: &PairConfig, position: Enu, offset: [f64; 2]) -> [f64; 2] {
+    let t = cfg.tile_side;
+    let drawn = Enu::new(position.x - offset[0] * t, position.y - offset[1] * t);
+    let centre = city.snap_tile_centre(drawn, t, cfg.tile_px);
+    let pixel = t / f64::from(cfg.tile_px);
+    let reach = cfg.positive_reach * t;
+    // Metres from the pose to the centre, one pixel back towards the pose
+    // where the snap crossed the reach.
+    let inside = |d: f64| {
+        if d.abs() < reach {
+            d
+        } else {
+            d - pixel * d.signum()
+        }
+    };
+    [
+        inside(position.x - centre.x) / t,
+        inside(position.y - centre.y) / t,
+    ]
 }
 
 /// Examples from a VIGOR dataset: its labelled samples and, per city, its

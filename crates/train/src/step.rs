@@ -196,7 +196,7 @@ impl BatchImages {
             .chain(turned_tiles(batch).into_iter().flatten())
             .collect();
         Self {
-            tiles: preprocess::batch(&tiles, c.sat_size, c.normalization, &model.device),
+            tiles: preprocess::tiles(&tiles, c, &model.device),
             grounds: preprocess::batch(&grounds, c.ground_size, c.normalization, &model.device),
             semis,
         }

@@ -114,6 +114,24 @@ pub struct TrainConfig {
     /// Draw the pool's tiles anywhere in the cities (as
     /// `anywhere_negatives`) instead of centred within half a tile of a road.
     pub mining_anywhere: bool,
+    /// With heading bins: describe each pool tile in every turn of the
+    /// model, and mine each example's negative by its score against the
+    /// tile in the example's own turn, as the database scores it; without
+    /// this, by the score of the north-up tile, which a binned model only
+    /// ever sees for headings near north. Costs one tile description per
+    /// turn and pool tile each epoch. (Left out of the serialized config
+    /// when false.)
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub mining_turns: bool,
+    /// Render each training city's overhead imagery once
+    /// (`City::keep_orthophoto`, a few seconds per city) and cut the
+    /// positive and pool tiles from it instead of rendering each: their
+    /// centres move to its pixel grid, within half a pixel of where they
+    /// were drawn, and the images are the ones the renderer gives there.
+    /// Synthetic cities only. (Left out of the serialized config when
+    /// false, so that earlier checkpoints keep their fingerprint.)
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub orthophotos: bool,
     pub out: PathBuf,
     /// A model file to start from instead of a fresh initialization (fine-
     /// tuning); its architecture must be `net`.
@@ -191,6 +209,8 @@ impl Default for TrainConfig {
             wrong_offset_negatives: false,
             wrong_heading_negatives: false,
             best_offset_negatives: false,
+            orthophotos: false,
+            mining_turns: false,
             semi_positive_triplets: false,
             anywhere_negatives: 0,
             learning_rate: 1e-3,
@@ -331,7 +351,23 @@ pub enum ExampleSource {
 impl ExampleSource {
     pub fn open(cfg: &TrainConfig) -> Result<Self, TrainError> {
         Ok(match &cfg.vigor {
-            None => Self::Cities(training_cities(cfg)?),
+            None => {
+                let mut cities = training_cities(cfg)?;
+                if cfg.orthophotos {
+                    use rayon::prelude::*;
+                    let (side, px) = (cfg.pairs.tile_side, cfg.pairs.tile_px);
+                    cities
+                        .par_iter_mut()
+                        .for_each(|c| c.keep_orthophoto(side, px, Condition::Sunny));
+                }
+                Self::Cities(cities)
+            }
+            Some(_) if cfg.orthophotos => {
+                return Err(TrainError::Config(
+                    "orthophotos needs the synthetic cities (a VIGOR dataset brings its own tiles)"
+                        .into(),
+                ))
+            }
             Some(v) => {
                 let cities: Vec<&str> = v.cities.iter().map(String::as_str).collect();
                 let protocol = if v.cross_area {

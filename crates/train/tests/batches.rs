@@ -751,3 +751,49 @@ fn road_near(city: &City, p: Enu) -> Enu {
     let mut rng = Pcg64Mcg::seed_from_u64(3);
     rewag_train::pairs::road_position_near(city, p, 100.0, &mut rng)
 }
+
+/// With the city's orthophoto kept (`TrainConfig::orthophotos`), each
+/// positive tile is cut from it at a centre on its pixel grid, within the
+/// positive reach of the pose, and is the tile rendered afresh there.
+#[test]
+fn positives_cut_from_the_orthophoto_are_the_rendered_tiles() {
+    let rendered = city();
+    let cfg = small_pairs();
+    let mut kept = rendered.clone();
+    kept.keep_orthophoto(cfg.tile_side, cfg.tile_px, rewag_world::Condition::Sunny);
+    let tiles = ExampleTiles {
+        heading_bins: 8,
+        ..ExampleTiles::ALL
+    };
+    let pixel = cfg.tile_side / f64::from(cfg.tile_px);
+    for seed in 0..24 {
+        let mut rng = Pcg64Mcg::seed_from_u64(seed);
+        let p = road_near(&kept, Enu::new(-500.0 + 40.0 * seed as f64, 100.0));
+        let e = example_at(&kept, &cfg, p, tiles, &mut rng);
+        assert!(
+            e.positive_offset
+                .iter()
+                .all(|o| o.abs() <= cfg.positive_reach),
+            "offset {:?} beyond the reach",
+            e.positive_offset
+        );
+        let (centre, want) = positive_turned(&rendered, &e, e.up.unwrap());
+        assert_eq!(
+            kept.snap_tile_centre(centre, cfg.tile_side, cfg.tile_px),
+            centre
+        );
+        assert_eq!(
+            e.positive, want,
+            "seed {seed}: the cut tile is the rendered one"
+        );
+        // The same draw without the orthophoto: the centre moved by at
+        // most a pixel (half a pixel, or one more to stay in reach).
+        let mut rng = Pcg64Mcg::seed_from_u64(seed);
+        let plain = example_at(&rendered, &cfg, p, tiles, &mut rng);
+        for k in 0..2 {
+            let moved = (plain.positive_offset[k] - e.positive_offset[k]).abs() * cfg.tile_side;
+            assert!(moved <= pixel + 1e-9, "seed {seed}: moved {moved} m");
+        }
+        assert_eq!(plain.ground, e.ground, "the view is the same");
+    }
+}

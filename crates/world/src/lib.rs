@@ -31,6 +31,7 @@ pub mod export;
 pub mod ground;
 pub mod hash;
 pub mod layout;
+pub mod orthophoto;
 pub mod overhead;
 mod palette;
 mod raster;
@@ -39,6 +40,7 @@ pub use condition::{Condition, Lighting};
 pub use drive::{Drive, DriveConfig, Frame, Pose};
 pub use ground::{Camera, GroundRenderer};
 pub use layout::{Plan, Style};
+pub use orthophoto::Orthophoto;
 pub use overhead::{OverheadRenderer, OverheadView};
 
 use image::RgbImage;
@@ -95,6 +97,9 @@ pub struct City {
     config: CityConfig,
     plan: Plan,
     area: SearchArea,
+    /// The overhead image kept by [`City::keep_orthophoto`], shared by the
+    /// city's clones.
+    orthophoto: Option<std::sync::Arc<Orthophoto>>,
 }
 
 impl Camera {
@@ -131,7 +136,45 @@ impl City {
             config,
             plan: Plan::new(config.seed, config.style, config.size),
             area,
+            orthophoto: None,
         })
+    }
+
+    /// Renders the whole city (and `side` metres around it) once at the
+    /// resolution of `px`-pixel squares of `side` metres in `condition`
+    /// and keeps it: [`Self::square`] and [`Self::square_for_turns`] then
+    /// cut squares centred on its pixel grid ([`Self::snap_tile_centre`])
+    /// instead of rendering them. For training, which draws a tile per
+    /// example: at 120 m / 64 px, under half a second of one core and
+    /// 9 MB (3 bytes a pixel) for a 3 km city.
+    pub fn keep_orthophoto(&mut self, side: f64, px: u32, condition: Condition) {
+        let mpp = side / f64::from(px);
+        let half = self.config.size / 2.0 + side;
+        let side_px = (2.0 * half / mpp).ceil() as u32;
+        self.orthophoto = Some(std::sync::Arc::new(Orthophoto::render(
+            &self.plan, -half, half, mpp, side_px, condition,
+        )));
+    }
+
+    /// The kept orthophoto for `px`-pixel squares of `side` metres in
+    /// `condition`, if there is one.
+    fn orthophoto_for(&self, side: f64, px: u32, condition: Condition) -> Option<&Orthophoto> {
+        self.orthophoto.as_deref().filter(|o| {
+            o.condition() == condition
+                && (o.metres_per_pixel() - side / f64::from(px)).abs() < 1e-12
+        })
+    }
+
+    /// The point nearest `centre` where a `px`-pixel square of `side`
+    /// metres is cut from the kept orthophoto rather than rendered (within
+    /// half a pixel each axis); `centre` itself without a matching one.
+    pub fn snap_tile_centre(&self, centre: Enu, side: f64, px: u32) -> Enu {
+        match self.orthophoto.as_deref() {
+            Some(o) if (o.metres_per_pixel() - side / f64::from(px)).abs() < 1e-12 => {
+                o.snap(centre, px)
+            }
+            _ => centre,
+        }
     }
 
     pub fn config(&self) -> &CityConfig {
@@ -161,6 +204,12 @@ impl City {
     /// The overhead image of the square of `side` metres centred at
     /// `centre`, `px` pixels square: a tile anywhere, on a grid or not.
     pub fn square(&self, centre: Enu, side: f64, px: u32, condition: Condition) -> RgbImage {
+        if let Some(cut) = self
+            .orthophoto_for(side, px, condition)
+            .and_then(|o| o.cut(centre, px))
+        {
+            return cut;
+        }
         let view = OverheadView {
             centre,
             metres_per_pixel: side / f64::from(px),
@@ -200,6 +249,12 @@ impl City {
         // Whole pixels of margin keep the grid of turn 0 on the render's.
         let margin = (f64::from(px) * (std::f64::consts::SQRT_2 - 1.0) / 2.0).ceil() as u32 + 1;
         let wide = px + 2 * margin;
+        if let Some(cut) = self
+            .orthophoto_for(side, px, condition)
+            .and_then(|o| o.cut(centre, wide))
+        {
+            return cut;
+        }
         let view = OverheadView {
             centre,
             metres_per_pixel: side / f64::from(px),

@@ -14,7 +14,7 @@ use rewag_net::Model;
 use rewag_train::mining::Pool;
 use rewag_train::sampling::StepInput;
 use rewag_train::step::{forward_flops, StepTimes, Temperature};
-use rewag_train::trainer::{inference_copy, optimizer, train_step, ExampleSource};
+use rewag_train::trainer::{inference_copy, optimizer, train_step, ExampleSource, TrainConfig};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -112,7 +112,15 @@ pub fn run(a: TrainBenchArgs) -> Result<()> {
         cfg.cities = c.max(1);
     }
     println!("cpu: {}, {} threads", cpu(), rayon_threads());
+    let t = Instant::now();
     let source = ExampleSource::open(&cfg)?;
+    if cfg.orthophotos {
+        println!(
+            "{} training cities with their orthophotos: {:.1} s",
+            cfg.cities,
+            t.elapsed().as_secs_f64()
+        );
+    }
     let device = Device::flex().autodiff();
     let mut model = Model::initialized(cfg.net.clone(), cfg.conv_init, &device, cfg.seed)?;
     let mut opt = optimizer();
@@ -208,36 +216,79 @@ pub fn run(a: TrainBenchArgs) -> Result<()> {
         1e3 / net_ms,
         1e3 / whole_ms
     );
-    if let (Some(pool), ExampleSource::Cities(cities)) = (&pool, &source) {
+    // The references render every tile: the same recipe without orthophotos.
+    let plain_cfg = TrainConfig {
+        orthophotos: false,
+        ..cfg.clone()
+    };
+    let plain = if cfg.orthophotos {
+        let plain = ExampleSource::open(&plain_cfg)?;
+        render_reference((&cfg, &source), (&plain_cfg, &plain), a.steps)?;
+        Some(plain)
+    } else {
+        None
+    };
+    if let (Some(pool), ExampleSource::Cities(rendering)) =
+        (&pool, plain.as_ref().unwrap_or(&source))
+    {
         if cfg.net.heading_bins > 0 {
-            mining_reference(&cfg, &source, cities, pool, &model, a.steps)?;
+            mining_reference(&cfg, &source, rendering, pool, &model, a.steps)?;
         }
     }
     Ok(())
 }
 
+/// A step's examples with tiles cut from the orthophotos against the
+/// reference that renders each tile (the same recipe without
+/// `orthophotos`), alternately on the same steps.
+fn render_reference(
+    cut: (&TrainConfig, &ExampleSource),
+    rendering: (&TrainConfig, &ExampleSource),
+    steps: usize,
+) -> Result<()> {
+    let (mut cut_ms, mut rendered_ms) = (Vec::new(), Vec::new());
+    for step in 0..steps {
+        for ((c, s), times) in [(cut, &mut cut_ms), (rendering, &mut rendered_ms)] {
+            times.push(StepInput::render(c, s, step)?.render_seconds * 1e3);
+        }
+    }
+    let (cut_ms, rendered_ms) = (median(cut_ms), median(rendered_ms));
+    println!(
+        "examples, median ms: {cut_ms:.1} with tiles cut from the orthophotos, {rendered_ms:.1} rendering each tile (the reference): {:.2}×",
+        rendered_ms / cut_ms
+    );
+    Ok(())
+}
+
 /// Mining as training does it (each turned negative resampled from the
-/// pool's wide render) against the reference that renders each one afresh,
-/// alternately on the same steps' examples.
+/// pool's wide render) against the reference that renders each one afresh
+/// in `rendering` (the cities without orthophotos), alternately on the
+/// same steps' examples.
 fn mining_reference(
-    cfg: &rewag_train::trainer::TrainConfig,
+    cfg: &TrainConfig,
     source: &ExampleSource,
-    cities: &[rewag_world::City],
+    rendering: &[rewag_world::City],
     pool: &Pool,
     model: &Model,
     steps: usize,
 ) -> Result<()> {
     use rand::SeedableRng;
+    let ExampleSource::Cities(cities) = source else {
+        bail!("mining needs the synthetic cities");
+    };
     let plain = inference_copy(model);
     let each = pool.rendering_each_negative();
     let (mut turned, mut rendered) = (Vec::new(), Vec::new());
     for step in 0..steps {
         let input = StepInput::render(cfg, source, step)?;
-        for (p, times) in [(pool, &mut turned), (&each, &mut rendered)] {
+        for (p, c, times) in [
+            (pool, cities.as_slice(), &mut turned),
+            (&each, rendering, &mut rendered),
+        ] {
             let mut batch = input.batch.clone();
             let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(step as u64);
             let t = Instant::now();
-            p.mine(&plain, cities, &mut batch, cfg, &mut rng);
+            p.mine(&plain, c, &mut batch, cfg, &mut rng);
             times.push(t.elapsed().as_secs_f64() * 1e3);
         }
     }
