@@ -24,11 +24,17 @@ pub struct Pool {
     /// from it, byte for byte the tile [`tile_up`] would render, without a
     /// render per example and step. Empty for a north-up model.
     pub(crate) wide: Vec<RgbImage>,
-    /// [tiles, D], unit rows.
-    descriptors: Tensor<2>,
-    /// With `TrainConfig::mining_turns`: every tile's unit descriptor in
-    /// each turn of the model, [turn][tile][D] row-major; empty otherwise.
-    turned: Vec<f32>,
+    descriptors: Descriptors,
+}
+
+/// The pool's unit descriptors that mining scores the views against.
+#[derive(Clone)]
+enum Descriptors {
+    /// Of the north-up tiles, [tiles, D] (boxed: a tensor handle is large).
+    NorthUp(Box<Tensor<2>>),
+    /// With `TrainConfig::mining_turns`: of every tile in each turn of the
+    /// model, [turn][tile][D] row-major.
+    Turned(Vec<f32>),
 }
 
 impl Pool {
@@ -66,32 +72,31 @@ impl Pool {
         } else {
             Vec::new()
         };
-        let mut descriptors = Vec::with_capacity(tiles.len() * c.descriptor_dim());
-        for chunk in tiles.chunks(64) {
-            let refs: Vec<&RgbImage> = chunk.iter().map(|(_, _, img)| img).collect();
-            descriptors.extend(model.tile_descriptors(&refs));
-        }
-        let descriptors = Tensor::from_data(
-            TensorData::new(descriptors, [tiles.len(), c.descriptor_dim()]),
-            &model.device,
-        );
-        let mut turned = Vec::new();
-        if cfg.mining_turns && c.heading_bins > 0 {
+        let describe = |images: &[&RgbImage]| {
+            images
+                .chunks(64)
+                .flat_map(|chunk| model.tile_descriptors(chunk))
+                .collect::<Vec<f32>>()
+        };
+        let descriptors = if cfg.mining_turns && c.heading_bins > 0 {
             let px = cfg.pairs.tile_px;
-            for up in c.turn_ups() {
-                for chunk in wide.chunks(64) {
-                    let images: Vec<RgbImage> =
-                        chunk.par_iter().map(|w| turn_square(w, px, up)).collect();
-                    let refs: Vec<&RgbImage> = images.iter().collect();
-                    turned.extend(model.tile_descriptors(&refs));
-                }
-            }
-        }
+            let turned = c.turn_ups().into_iter().flat_map(|up| {
+                let images: Vec<RgbImage> =
+                    wide.par_iter().map(|w| turn_square(w, px, up)).collect();
+                describe(&images.iter().collect::<Vec<_>>())
+            });
+            Descriptors::Turned(turned.collect())
+        } else {
+            let images: Vec<&RgbImage> = tiles.iter().map(|(_, _, img)| img).collect();
+            Descriptors::NorthUp(Box::new(Tensor::from_data(
+                TensorData::new(describe(&images), [tiles.len(), c.descriptor_dim()]),
+                &model.device,
+            )))
+        };
         Self {
             tiles,
             wide,
             descriptors,
-            turned,
         }
     }
 
@@ -103,7 +108,6 @@ impl Pool {
             tiles: self.tiles.clone(),
             wide: Vec::new(),
             descriptors: self.descriptors.clone(),
-            turned: self.turned.clone(),
         }
     }
 
@@ -137,17 +141,20 @@ impl Pool {
         let gram = values(basis.clone().matmul(basis.clone().swap_dims(1, 2)));
         let n = self.tiles.len();
         let dim = c.descriptor_dim();
-        // Scored in each example's own turn: the views' basis rows on the
-        // host, each mixed at the example's pose and dotted with the
-        // pool's descriptors in that turn. Otherwise every view against
-        // every north-up tile at once.
-        let (rows_host, coef) = if self.turned.is_empty() {
-            let coef = basis
-                .reshape([b * e, dim])
-                .matmul(self.descriptors.clone().transpose());
-            (Vec::new(), values(coef)) // [B·e, tiles]
-        } else {
-            (values(basis), Vec::new()) // [B, e, D]
+        // North-up: every view against every tile at once, [B·e, tiles].
+        // In each example's own turn: the views' basis rows on the host
+        // ([B, e, D]), each mixed at the example's pose and dotted with the
+        // pool's descriptors in that turn.
+        let (coef, basis_rows) = match &self.descriptors {
+            Descriptors::NorthUp(d) => (
+                values(
+                    basis
+                        .reshape([b * e, dim])
+                        .matmul((**d).clone().transpose()),
+                ),
+                Vec::new(),
+            ),
+            Descriptors::Turned(_) => (Vec::new(), values(basis)),
         };
         for (i, (city, ex)) in batch.iter_mut().enumerate() {
             let (bin, u) = c.encode_pose(
@@ -161,20 +168,26 @@ impl Pool {
                 .map(|r| ut[r] * (0..e).map(|s| g[r * e + s] * ut[s]).sum::<f32>())
                 .sum();
             let norm = q.sqrt().max(1e-12);
-            let score: Box<dyn Fn(usize) -> f32> = if self.turned.is_empty() {
-                let rows = &coef[i * e * n..(i + 1) * e * n];
-                let ut = ut.clone();
-                Box::new(move |j| (0..e).map(|r| ut[r] * rows[r * n + j]).sum())
-            } else {
-                let basis = &rows_host[i * e * dim..(i + 1) * e * dim];
-                let v: Vec<f32> = (0..dim)
-                    .map(|k| (0..e).map(|r| ut[r] * basis[r * dim + k]).sum())
-                    .collect();
-                let turn = &self.turned[bin * n * dim..(bin + 1) * n * dim];
-                Box::new(move |j| {
-                    let s = &turn[j * dim..(j + 1) * dim];
-                    v.iter().zip(s).map(|(a, b)| a * b).sum()
-                })
+            // The view's descriptor at this pose, unnormalized, in a turned pool.
+            let mixed: Vec<f32> = match &self.descriptors {
+                Descriptors::NorthUp(_) => Vec::new(),
+                Descriptors::Turned(_) => {
+                    let rows = &basis_rows[i * e * dim..(i + 1) * e * dim];
+                    (0..dim)
+                        .map(|k| (0..e).map(|r| ut[r] * rows[r * dim + k]).sum())
+                        .collect()
+                }
+            };
+            let score = |j: usize| -> f32 {
+                match &self.descriptors {
+                    Descriptors::NorthUp(_) => {
+                        (0..e).map(|r| ut[r] * coef[(i * e + r) * n + j]).sum()
+                    }
+                    Descriptors::Turned(d) => {
+                        let tile = &d[(bin * n + j) * dim..(bin * n + j + 1) * dim];
+                        mixed.iter().zip(tile).map(|(a, b)| a * b).sum()
+                    }
+                }
             };
             let best = self
                 .tiles
@@ -262,7 +275,10 @@ mod tests {
             unreachable!("synthetic recipe")
         };
         let pool = Pool::draw(&model, cities, &cfg, 0);
-        assert_eq!(pool.turned.len(), 4 * 24 * model.config.descriptor_dim());
+        let super::Descriptors::Turned(turned) = &pool.descriptors else {
+            panic!("mining_turns describes the pool in every turn")
+        };
+        assert_eq!(turned.len(), 4 * 24 * model.config.descriptor_dim());
         let mut batch = StepInput::render(&cfg, &source, 2).unwrap().batch;
         pool.mine(&model, cities, &mut batch, &cfg, &mut seeded(1, 3, 2));
         let mut offsets = seeded(1, 3, 2);

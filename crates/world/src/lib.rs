@@ -156,25 +156,26 @@ impl City {
         )));
     }
 
-    /// The kept orthophoto for `px`-pixel squares of `side` metres in
-    /// `condition`, if there is one.
+    /// The kept orthophoto at the resolution of `px`-pixel squares of
+    /// `side` metres, if there is one.
+    fn orthophoto_at(&self, side: f64, px: u32) -> Option<&Orthophoto> {
+        self.orthophoto
+            .as_deref()
+            .filter(|o| (o.metres_per_pixel() - side / f64::from(px)).abs() < 1e-12)
+    }
+
+    /// [`Self::orthophoto_at`], kept in `condition`.
     fn orthophoto_for(&self, side: f64, px: u32, condition: Condition) -> Option<&Orthophoto> {
-        self.orthophoto.as_deref().filter(|o| {
-            o.condition() == condition
-                && (o.metres_per_pixel() - side / f64::from(px)).abs() < 1e-12
-        })
+        self.orthophoto_at(side, px)
+            .filter(|o| o.condition() == condition)
     }
 
     /// The point nearest `centre` where a `px`-pixel square of `side`
     /// metres is cut from the kept orthophoto rather than rendered (within
     /// half a pixel each axis); `centre` itself without a matching one.
     pub fn snap_tile_centre(&self, centre: Enu, side: f64, px: u32) -> Enu {
-        match self.orthophoto.as_deref() {
-            Some(o) if (o.metres_per_pixel() - side / f64::from(px)).abs() < 1e-12 => {
-                o.snap(centre, px)
-            }
-            _ => centre,
-        }
+        self.orthophoto_at(side, px)
+            .map_or(centre, |o| o.snap(centre, px))
     }
 
     pub fn config(&self) -> &CityConfig {
@@ -301,33 +302,9 @@ impl City {
     /// The whole city (or a window of it) at a coarse resolution, rendered in
     /// pieces so that memory stays bounded for any city size.
     pub fn overview(&self, px: u32, condition: Condition) -> RgbImage {
-        let size = self.config.size;
-        let mpp = size / f64::from(px);
-        let mut img = RgbImage::new(px, px);
-        let mut r = OverheadRenderer::default();
-        let light = condition.lighting();
-        const PIECE: u32 = 256;
-        for py in (0..px).step_by(PIECE as usize) {
-            for pxx in (0..px).step_by(PIECE as usize) {
-                let (w, h) = (PIECE.min(px - pxx), PIECE.min(px - py));
-                let centre = Enu::new(
-                    -size / 2.0 + (f64::from(pxx) + f64::from(w) / 2.0) * mpp,
-                    size / 2.0 - (f64::from(py) + f64::from(h) / 2.0) * mpp,
-                );
-                let piece = r.render(
-                    &self.plan,
-                    &OverheadView {
-                        centre,
-                        metres_per_pixel: mpp,
-                        width: w,
-                        height: h,
-                    },
-                    &light,
-                );
-                image::imageops::replace(&mut img, &piece, i64::from(pxx), i64::from(py));
-            }
-        }
-        img
+        let half = self.config.size / 2.0;
+        let mpp = self.config.size / f64::from(px);
+        Orthophoto::render(&self.plan, -half, half, mpp, px, condition).into_image()
     }
 }
 

@@ -70,6 +70,11 @@ impl Orthophoto {
         }
     }
 
+    /// The whole image, north-west corner first.
+    pub fn into_image(self) -> RgbImage {
+        self.image
+    }
+
     pub fn metres_per_pixel(&self) -> f64 {
         self.metres_per_pixel
     }

@@ -217,11 +217,11 @@ pub fn run(a: TrainBenchArgs) -> Result<()> {
         1e3 / whole_ms
     );
     // The references render every tile: the same recipe without orthophotos.
-    let plain_cfg = TrainConfig {
-        orthophotos: false,
-        ..cfg.clone()
-    };
     let plain = if cfg.orthophotos {
+        let plain_cfg = TrainConfig {
+            orthophotos: false,
+            ..cfg.clone()
+        };
         let plain = ExampleSource::open(&plain_cfg)?;
         render_reference((&cfg, &source), (&plain_cfg, &plain), a.steps)?;
         Some(plain)
