@@ -532,6 +532,17 @@ pub fn train(
         ));
     }
     let source = ExampleSource::open(cfg)?;
+    // Rendered tiles of another side would be resized on the way in, so the
+    // model would train on images a database (at `tile_px()`) never shows.
+    let renders_tiles = matches!(source, ExampleSource::Cities(_)) || cfg.validation_queries > 0;
+    if renders_tiles && cfg.pairs.tile_px != cfg.net.tile_px() {
+        return Err(TrainError::Config(format!(
+            "pairs.tile_px = {} but the network's tiles are {} px (net.sat_size = {:?}): set them equal",
+            cfg.pairs.tile_px,
+            cfg.net.tile_px(),
+            cfg.net.sat_size
+        )));
+    }
     if cfg.anywhere_negatives > 0 && !matches!(source, ExampleSource::Cities(_)) {
         return Err(TrainError::Config(
             "anywhere_negatives needs the synthetic cities (VIGOR tiles have no shared metric frame to tell which contain a pose)".into(),
@@ -802,6 +813,13 @@ mod tests {
         cfg.pairs.conditions.clear();
         let err = super::train(&cfg, false, |_| {}).unwrap_err().to_string();
         assert!(err.contains("pairs.conditions"), "{err}");
+        cfg.pairs.conditions = TrainConfig::default().pairs.conditions;
+        cfg.pairs.tile_px = cfg.net.tile_px() / 2;
+        let err = super::train(&cfg, false, |_| {}).unwrap_err().to_string();
+        assert!(
+            err.contains("pairs.tile_px = 64") && err.contains("128 px"),
+            "{err}"
+        );
     }
 
     #[test]
