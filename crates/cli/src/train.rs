@@ -2,7 +2,8 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
-use rewag_train::trainer::{train, Event, TrainConfig};
+use rewag_train::config::TrainConfig;
+use rewag_train::trainer::{train, Event};
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
@@ -28,8 +29,10 @@ pub struct TrainArgs {
 pub fn load_config(path: &std::path::Path) -> Result<TrainConfig> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    toml::from_str(&text)
-        .with_context(|| format!("{}: invalid training configuration", path.display()))
+    let cfg: TrainConfig = toml::from_str(&text)
+        .with_context(|| format!("{}: invalid training configuration", path.display()))?;
+    cfg.check().with_context(|| path.display().to_string())?;
+    Ok(cfg)
 }
 
 pub fn run(a: TrainArgs) -> Result<()> {

@@ -1,11 +1,12 @@
-//! The recipes under `configs/` parse (unknown fields are refused), and
+//! The recipes under `configs/` parse (unknown fields are refused) and
+//! pass training's checks, and
 //! each shipped one's model file is in `models/` with the architecture the
 //! recipe names and the tiles it was trained on — a model retrained from a
 //! changed recipe, or a recipe edited without retraining, fails here.
 
 use burn::tensor::Device;
 use rewag_net::Model;
-use rewag_train::trainer::TrainConfig;
+use rewag_train::config::TrainConfig;
 use std::path::{Path, PathBuf};
 
 fn root() -> PathBuf {
@@ -21,6 +22,10 @@ fn recipes(dir: &Path) -> Vec<(PathBuf, TrainConfig)> {
             let text = std::fs::read_to_string(&p).unwrap();
             let cfg: TrainConfig =
                 toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            // The checks `rewag train` makes before any work.
+            if let Err(e) = cfg.check() {
+                panic!("{}: {e}", p.display());
+            }
             (p, cfg)
         })
         .collect();

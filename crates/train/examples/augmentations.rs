@@ -15,9 +15,9 @@ use image::{Rgb, RgbImage};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_geo::Enu;
+use rewag_train::config::TrainConfig;
 use rewag_train::pairs::road_position;
 use rewag_train::sampling::augmented;
-use rewag_train::trainer::TrainConfig;
 use rewag_world::{Camera, City, CityConfig, Condition, Style};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -1,10 +1,11 @@
-//! Training the pose-aware Siamese network (`DESIGN.md` §5): examples
-//! drawn from the synthetic city ([`pairs`]), the soft-margin triplet and
+//! Training the pose-aware Siamese network (`DESIGN.md` §5): a recipe
+//! ([`config`]), examples drawn from the synthetic city ([`pairs`]), the soft-margin triplet and
 //! trinomial losses ([`loss`]), Fancy PCA colour augmentation
 //! ([`fancy_pca`]) and one optimization step ([`step`]).
 
 pub mod augment;
 pub mod checkpoint;
+pub mod config;
 pub mod ema;
 pub mod eval;
 pub mod fancy_pca;

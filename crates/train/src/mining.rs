@@ -2,10 +2,10 @@
 //! the start of each epoch, from which each example takes the tile it
 //! scores highest among those that do not contain its pose.
 
+use crate::config::TrainConfig;
 use crate::pairs::{anywhere_tile, road_position, tile, tile_up, Example};
 use crate::sampling::seeded;
 use crate::step::view_basis;
-use crate::trainer::TrainConfig;
 use burn::tensor::{Tensor, TensorData};
 use image::RgbImage;
 use rand::Rng;
@@ -227,8 +227,9 @@ fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::Pool;
+    use crate::config::TrainConfig;
     use crate::sampling::{seeded, StepInput};
-    use crate::trainer::{ExampleSource, TrainConfig};
+    use crate::trainer::ExampleSource;
     use rand::Rng;
 
     /// A small recipe of a tiny 4-bin model, 6 examples, a pool of 24.

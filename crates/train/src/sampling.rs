@@ -3,9 +3,10 @@
 //! for any number of threads, after any resume, and whether it was rendered
 //! ahead on a worker thread ([`Prefetch`]) or on the spot.
 
+use crate::config::TrainConfig;
 use crate::pairs::{anywhere_tile, example, example_at, road_position, road_position_near};
 use crate::pairs::{AnywhereTile, Example, ExampleTiles};
-use crate::trainer::{ExampleSource, TrainConfig, TrainError};
+use crate::trainer::{ExampleSource, TrainError};
 use image::RgbImage;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;

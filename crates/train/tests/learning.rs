@@ -13,9 +13,10 @@ use burn::tensor::Device;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_net::{Model, NetConfig};
+use rewag_train::config::{FirstLoss, TrainConfig};
 use rewag_train::eval::{recall, tile_descriptors, Recall};
 use rewag_train::pairs::PairConfig;
-use rewag_train::trainer::{train, validation_grid, FirstLoss, TrainConfig};
+use rewag_train::trainer::{train, validation_grid};
 use rewag_world::{City, CityConfig, Condition, Style};
 
 fn measure(model: &Model, cfg: &TrainConfig) -> Recall {

@@ -2,9 +2,10 @@
 //! examples and anywhere tiles, pixels included, are those rendered on the
 //! spot, in step order.
 
+use rewag_train::config::TrainConfig;
 use rewag_train::pairs::PairConfig;
 use rewag_train::sampling::{batch_digest, Prefetch, StepInput};
-use rewag_train::trainer::{ExampleSource, TrainConfig};
+use rewag_train::trainer::ExampleSource;
 use rewag_world::{CityConfig, Style};
 
 /// FNV-1a over the examples' poses and every pixel of their images.

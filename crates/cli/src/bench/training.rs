@@ -11,10 +11,11 @@ use anyhow::{bail, Result};
 use burn::tensor::Device;
 use clap::Args;
 use rewag_net::Model;
+use rewag_train::config::TrainConfig;
 use rewag_train::mining::Pool;
 use rewag_train::sampling::StepInput;
 use rewag_train::step::{forward_flops, StepTimes, Temperature};
-use rewag_train::trainer::{inference_copy, optimizer, train_step, ExampleSource, TrainConfig};
+use rewag_train::trainer::{inference_copy, optimizer, train_step, ExampleSource};
 use std::path::PathBuf;
 use std::time::Instant;
 
