@@ -375,6 +375,12 @@ impl TrainConfig {
                 self.net.sat_size
             )));
         }
+        if self.orthophotos && self.vigor.is_some() {
+            return Err(TrainError::Config(
+                "orthophotos needs the synthetic cities (a VIGOR dataset brings its own tiles)"
+                    .into(),
+            ));
+        }
         if self.anywhere_negatives > 0 && self.vigor.is_some() {
             return Err(TrainError::Config(
                 "anywhere_negatives needs the synthetic cities (VIGOR tiles have no shared metric frame to tell which contain a pose)".into(),

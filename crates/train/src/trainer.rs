@@ -81,12 +81,6 @@ impl ExampleSource {
                 }
                 Self::Cities(cities)
             }
-            Some(_) if cfg.orthophotos => {
-                return Err(TrainError::Config(
-                    "orthophotos needs the synthetic cities (a VIGOR dataset brings its own tiles)"
-                        .into(),
-                ))
-            }
             Some(v) => {
                 let cities: Vec<&str> = v.cities.iter().map(String::as_str).collect();
                 let protocol = if v.cross_area {
@@ -456,6 +450,16 @@ mod tests {
             err.contains("pairs.tile_px = 64") && err.contains("128 px"),
             "{err}"
         );
+        cfg.pairs.tile_px = cfg.net.tile_px();
+        cfg.orthophotos = true;
+        cfg.vigor = Some(crate::config::VigorConfig {
+            root: "nowhere".into(),
+            corrected: false,
+            cross_area: false,
+            cities: Vec::new(),
+        });
+        let err = super::train(&cfg, false, |_| {}).unwrap_err().to_string();
+        assert!(err.contains("orthophotos needs"), "{err}");
     }
 
     #[test]
