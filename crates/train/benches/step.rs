@@ -9,9 +9,9 @@ use burn::tensor::Device;
 use criterion::{criterion_group, criterion_main, Criterion};
 use rewag_net::Model;
 use rewag_train::config::TrainConfig;
+use rewag_train::loss::Temperature;
 use rewag_train::mining::Pool;
 use rewag_train::sampling::StepInput;
-use rewag_train::step::Temperature;
 use rewag_train::trainer::{inference_copy, optimizer, train_step, ExampleSource};
 
 fn north_up() -> TrainConfig {

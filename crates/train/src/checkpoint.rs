@@ -11,7 +11,7 @@
 //! ids the optimizer record is keyed by). It is written beside the old one and
 //! swapped in by renames, so a kill never leaves a half-written checkpoint.
 
-use crate::step::Temperature;
+use crate::loss::Temperature;
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
 use burn::optim::{ModuleOptimizer, OptimizerRecord};
 use burn::tensor::{Bytes, Device, Tensor};

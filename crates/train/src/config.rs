@@ -3,9 +3,10 @@
 //! that refuse a recipe before any work.
 
 use crate::augment::Photometric;
+use crate::loss::Loss;
 use crate::loss::Trinomial;
 use crate::pairs::PairConfig;
-use crate::step::{Loss, Negatives};
+use crate::step::Negatives;
 use crate::trainer::TrainError;
 use rewag_geo::Tiling;
 use rewag_net::{ConvInit, NetConfig};

@@ -1,6 +1,6 @@
 //! One training step on a batch of examples.
 
-use crate::loss::{info_nce, soft_margin_triplet, Trinomial};
+use crate::loss::{info_nce, soft_margin_triplet, Loss, Temperature};
 use crate::pairs::{wrong_heading, AnywhereTile, Example};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Tensor, TensorData};
@@ -8,78 +8,6 @@ use rand::Rng;
 use rewag_geo::Enu;
 use rewag_net::{preprocess, Model, NetConfig};
 use std::time::Instant;
-
-/// Which loss a step uses (the paper: triplet first, then trinomial).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Loss {
-    /// Soft-margin triplet; with `semi_positives`, each semi-positive tile
-    /// (at the pose's true offset in it) is a second positive beside the
-    /// centred one.
-    Triplet {
-        alpha: f64,
-        semi_positives: bool,
-    },
-    Trinomial(Trinomial),
-    /// Symmetric InfoNCE with label smoothing and a learnt temperature
-    /// ([`crate::loss::info_nce`], [`Temperature`]).
-    InfoNce {
-        smoothing: f64,
-    },
-}
-
-/// InfoNCE's learnt logit scale e^t, updated by an Adam of its own: it
-/// lives outside the network, as nothing at inference uses it. CLIP's
-/// start t = ln(1/0.07) and ceiling e^t ≤ 100.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Temperature {
-    pub log_scale: f64,
-    /// Adam's moments and step count.
-    m: f64,
-    v: f64,
-    steps: u64,
-}
-
-impl Default for Temperature {
-    fn default() -> Self {
-        Self {
-            log_scale: (1.0f64 / 0.07).ln(),
-            m: 0.0,
-            v: 0.0,
-            steps: 0,
-        }
-    }
-}
-
-impl Temperature {
-    /// The largest log scale (CLIP clips e^t at 100).
-    pub const MAX_LOG_SCALE: f64 = 4.605_170_185_988_092;
-
-    /// One Adam step (burn's defaults: β = 0.9, 0.999, ε = 1e-5) on the
-    /// gradient of the loss with respect to t.
-    pub fn update(&mut self, grad: f64, lr: f64) {
-        let (b1, b2, eps) = (0.9, 0.999, 1e-5);
-        self.steps += 1;
-        self.m = b1 * self.m + (1.0 - b1) * grad;
-        self.v = b2 * self.v + (1.0 - b2) * grad * grad;
-        let n = self.steps as i32;
-        let m = self.m / (1.0 - b1.powi(n));
-        let v = self.v / (1.0 - b2.powi(n));
-        self.log_scale = (self.log_scale - lr * m / (v.sqrt() + eps)).min(Self::MAX_LOG_SCALE);
-    }
-}
-
-impl Loss {
-    /// Whether the loss scores the semi-positive tiles.
-    pub fn uses_semis(self) -> bool {
-        !matches!(
-            self,
-            Self::Triplet {
-                semi_positives: false,
-                ..
-            } | Self::InfoNce { .. }
-        )
-    }
-}
 
 /// Similarities of a batch: each ground view against its positive and
 /// semi-positive tile (at their true offsets), and against negatives at a

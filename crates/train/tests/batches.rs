@@ -267,7 +267,7 @@ fn four_apart() -> Vec<Example> {
 fn fit(
     mut model: Model,
     batch: &[Example],
-    which: rewag_train::step::Loss,
+    which: rewag_train::loss::Loss,
     negatives: Negatives,
 ) -> Model {
     use burn::optim::{AdamConfig, GradientsParams};
@@ -292,7 +292,7 @@ fn untrained() -> Model {
     Model::new(NetConfig::tiny(), &Device::flex().autodiff(), 3).unwrap()
 }
 
-const TRIPLET: rewag_train::step::Loss = rewag_train::step::Loss::Triplet {
+const TRIPLET: rewag_train::loss::Loss = rewag_train::loss::Loss::Triplet {
     alpha: 10.0,
     semi_positives: false,
 };
@@ -368,7 +368,7 @@ fn semi_positive_triplets_lift_off_centre_tiles() {
         ..Negatives::default()
     };
     let trained = |semi_positives| {
-        let which = rewag_train::step::Loss::Triplet {
+        let which = rewag_train::loss::Loss::Triplet {
             alpha: 10.0,
             semi_positives,
         };

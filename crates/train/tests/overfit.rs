@@ -7,9 +7,10 @@ use burn::tensor::Device;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_net::{Model, NetConfig};
+use rewag_train::loss::Loss;
 use rewag_train::loss::Trinomial;
 use rewag_train::pairs::{example, ExampleTiles, PairConfig};
-use rewag_train::step::{loss, Loss, Negatives};
+use rewag_train::step::{loss, Negatives};
 use rewag_world::{City, CityConfig, Style};
 
 fn value(t: burn::tensor::Tensor<1>) -> f32 {

@@ -11,8 +11,9 @@ use burn::tensor::{Device, Tensor};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_net::{Model, NetConfig, PoseEncoding};
+use rewag_train::loss::Loss;
 use rewag_train::pairs::{anywhere_tile, example, ExampleTiles, PairConfig};
-use rewag_train::step::{loss_of, scores_of, BatchImages, BatchScores, Loss, Negatives, Scoring};
+use rewag_train::step::{loss_of, scores_of, BatchImages, BatchScores, Negatives, Scoring};
 use rewag_world::{City, CityConfig, Style};
 
 fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
