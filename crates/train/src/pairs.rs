@@ -9,7 +9,7 @@
 use image::RgbImage;
 use rand::Rng;
 use rewag_geo::{Enu, Tiling};
-use rewag_world::layout::Surface;
+use rewag_world::surface::Surface;
 use rewag_world::{Camera, City, Condition};
 use serde::{Deserialize, Serialize};
 

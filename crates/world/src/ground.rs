@@ -9,8 +9,9 @@
 
 use crate::condition::Lighting;
 use crate::hash::{grain, hash, unit};
-use crate::layout::{BlockMemo, Building, Facade, Plan, Scene, Surface};
+use crate::layout::{Building, Facade, Plan, Scene};
 use crate::palette;
+use crate::surface::{BlockMemo, Surface};
 use image::RgbImage;
 use rewag_geo::Enu;
 use std::f64::consts::{FRAC_PI_2, PI, TAU};

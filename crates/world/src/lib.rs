@@ -35,6 +35,7 @@ pub mod orthophoto;
 pub mod overhead;
 mod palette;
 mod raster;
+pub mod surface;
 
 pub use condition::{Condition, Lighting};
 pub use drive::{Drive, DriveConfig, Frame, Pose};

@@ -8,7 +8,8 @@
 
 use crate::condition::Lighting;
 use crate::hash::{grain, hash, unit, value_noise};
-use crate::layout::{bracket, BlockMemo, Bracket, Building, Plan, Scene, Surface};
+use crate::layout::{bracket, Bracket, Building, Plan, Scene};
+use crate::surface::{BlockMemo, Surface};
 use crate::{palette, raster};
 use image::RgbImage;
 use rewag_geo::Enu;

@@ -1,6 +1,7 @@
 //! Albedos of the city's materials (linear-ish RGB in [0, 1]).
 
-use crate::layout::{Facade, Roof, Surface};
+use crate::layout::{Facade, Roof};
+use crate::surface::Surface;
 
 /// Ground cover albedo; `g` is texture grain in [0, 1).
 #[inline]

@@ -2,7 +2,7 @@
 
 use rewag_geo::{Enu, TileGrid};
 use rewag_world::export::png;
-use rewag_world::layout::Surface;
+use rewag_world::surface::Surface;
 use rewag_world::{Camera, City, CityConfig, Condition, DriveConfig, Style};
 
 fn city(seed: u64, style: Style) -> City {
