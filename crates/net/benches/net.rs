@@ -8,7 +8,10 @@
 //! forward and backward: burn's own operations against the fused block
 //! (`conv_block`), with a ReLU alone on its 32 × 16 × 64 × 64 feature map
 //! as the reference (one element-wise pass each way). (d) The same for
-//! inference on VGG-16's second block on a 320 × 160 crop.
+//! inference on VGG-16's second block on a 320 × 160 crop. (e) A training
+//! step's tile-branch input with `tile_sector_deg = 60`: 256 tiles of
+//! 64 × 64 resampled to 32 × 64 sectors and batched, by
+//! `preprocess::tiles` against the same resampling one tile after another.
 
 use burn::tensor::{Device, Tensor, TensorData};
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -16,8 +19,9 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use rewag_net::backbone::ConvStack;
 use rewag_net::conv_block::conv_block;
+use rewag_net::preprocess;
 use rewag_net::shortcut::{similarities, FrameScorer, Headings, ParticlePoses, TileCache};
-use rewag_net::{Backbone, ConvInit, Model, NetConfig};
+use rewag_net::{Backbone, ConvInit, Model, NetConfig, Normalization};
 use std::hint::black_box;
 
 fn noise<const D: usize>(shape: [usize; D], rng: &mut Pcg64Mcg, device: &Device) -> Tensor<D> {
@@ -216,11 +220,48 @@ fn inference_block(c: &mut Criterion) {
     g.finish();
 }
 
+/// The sector recipe's tile-branch input for one training step.
+fn tile_sectors(c: &mut Criterion) {
+    let device = Device::flex();
+    let mut rng = Pcg64Mcg::seed_from_u64(7);
+    let tiles: Vec<image::RgbImage> = (0..256)
+        .map(|_| image::RgbImage::from_fn(64, 64, |_, _| image::Rgb(rng.random())))
+        .collect();
+    let refs: Vec<&image::RgbImage> = tiles.iter().collect();
+    let config = NetConfig {
+        sat_size: [32, 64],
+        tile_sector_deg: 60.0,
+        heading_bins: 16,
+        normalization: Normalization::PerImage,
+        ..NetConfig::small()
+    };
+    let mut g = c.benchmark_group("tile-sectors-256x64px");
+    g.sample_size(20);
+    g.bench_function("one-after-another", |b| {
+        b.iter(|| {
+            let sectors: Vec<image::RgbImage> = refs
+                .iter()
+                .map(|t| preprocess::sector(t, 60.0, config.sat_size))
+                .collect();
+            let sectors: Vec<&image::RgbImage> = sectors.iter().collect();
+            black_box(
+                preprocess::batch(&sectors, config.sat_size, config.normalization, &device)
+                    .into_data(),
+            )
+        })
+    });
+    g.bench_function("preprocess-tiles", |b| {
+        b.iter(|| black_box(preprocess::tiles(&refs, &config, &device).into_data()))
+    });
+    g.finish();
+}
+
 criterion_group!(
     benches,
     shortcut_vs_direct,
     backbones,
     training_layers,
-    inference_block
+    inference_block,
+    tile_sectors
 );
 criterion_main!(benches);

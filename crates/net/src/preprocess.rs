@@ -3,6 +3,7 @@
 use crate::config::{NetConfig, Normalization};
 use burn::tensor::{Device, Tensor, TensorData};
 use image::RgbImage;
+use rayon::prelude::*;
 
 /// CHW floats of an image resized (bilinear) to [height, width].
 pub fn chw(img: &RgbImage, size: [usize; 2], norm: Normalization) -> Vec<f32> {
@@ -80,14 +81,15 @@ pub fn batch(
 
 /// The tile branch's input batch [B, 3, H, W] of `config.sat_size`: each
 /// tile as it is, or its sector in front ([`sector`]) with
-/// `config.tile_sector_deg`.
+/// `config.tile_sector_deg` (resampled in parallel: a training step turns
+/// a few hundred tiles).
 pub fn tiles(tiles: &[&RgbImage], config: &NetConfig, device: &Device) -> Tensor<4> {
     let a = config.tile_sector_deg;
     if a <= 0.0 {
         return batch(tiles, config.sat_size, config.normalization, device);
     }
     let sectors: Vec<RgbImage> = tiles
-        .iter()
+        .par_iter()
         .map(|t| sector(t, a, config.sat_size))
         .collect();
     let refs: Vec<&RgbImage> = sectors.iter().collect();
