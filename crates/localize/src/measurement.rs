@@ -4,7 +4,7 @@
 use rayon::prelude::*;
 use rewag_db::Database;
 use rewag_filter::{MeasurementModel, Particles, SimilarityLikelihood, SimilarityModel};
-use rewag_net::config::tile_pose;
+use rewag_net::turn::tile_pose;
 use rewag_net::shortcut::{similarities, FrameScorer, Headings, ParticlePoses, TileCache};
 use std::time::{Duration, Instant};
 

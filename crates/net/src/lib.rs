@@ -45,6 +45,7 @@ mod model;
 pub mod preprocess;
 pub mod safa;
 pub mod shortcut;
+pub mod turn;
 pub mod weights;
 
 pub use config::{Backbone, ConvInit, Layer, NetConfig, Normalization, PoseEncoding};

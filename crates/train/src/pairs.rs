@@ -365,7 +365,7 @@ pub fn example_at(
     );
     let ground = cfg.ground_view(city, &cam, condition, rng);
     // The heading facing up in the turn nearest a heading.
-    let up_for = |h: f64| rewag_net::config::tile_pose(tiles.heading_bins, h, 0.0, 0.0).up;
+    let up_for = |h: f64| rewag_net::turn::tile_pose(tiles.heading_bins, h, 0.0, 0.0).up;
     let up = (tiles.heading_bins > 0).then(|| up_for(heading));
     let centre =
         |offset: [f64; 2]| Enu::new(position.x - offset[0] * t, position.y - offset[1] * t);
