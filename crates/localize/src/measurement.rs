@@ -4,8 +4,8 @@
 use rayon::prelude::*;
 use rewag_db::Database;
 use rewag_filter::{MeasurementModel, Particles, SimilarityLikelihood, SimilarityModel};
-use rewag_net::turn::tile_pose;
 use rewag_net::shortcut::{similarities, FrameScorer, Headings, ParticlePoses, TileCache};
+use rewag_net::turn::tile_pose;
 use std::time::{Duration, Instant};
 
 /// One frame's measurement: the frame's scorer, the camera heading (shared
