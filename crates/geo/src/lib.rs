@@ -7,7 +7,8 @@
 //!   ([`LocalFrame`], [`Enu`]: x = east, y = north);
 //! * satellite imagery is north-up Web Mercator ([`mercator`]);
 //! * a heading is an azimuth clockwise from north ([`heading`]);
-//! * the search area is cut into square, non-overlapping tiles ([`TileGrid`]),
+//! * the search area ([`SearchArea`]) is cut into square tiles ([`TileGrid`]),
+//!   on a stride that defaults to their side (no overlap, as in the paper),
 //!   and a position is a tile plus a normalized offset δ ∈ [−½, ½]².
 //!
 //! ```
@@ -29,6 +30,7 @@
 //! assert!(grid.locate(rewag_geo::Enu::new(5000.0, 0.0)).is_none());
 //! ```
 
+mod area;
 mod error;
 mod grid;
 pub mod heading;
@@ -36,7 +38,8 @@ pub mod mercator;
 mod odometry;
 mod wgs84;
 
+pub use area::SearchArea;
 pub use error::GeoError;
-pub use grid::{Offset, SearchArea, TileGrid, TileId, TileLocation, Tiling};
+pub use grid::{Offset, TileGrid, TileId, TileLocation, Tiling};
 pub use odometry::{Odometry, VehicleMotion};
 pub use wgs84::{Ecef, Enu, LatLon, LocalFrame};
