@@ -12,6 +12,7 @@ pub mod fancy_pca;
 pub mod loss;
 pub mod mining;
 pub mod pairs;
+mod plan;
 pub mod sampling;
 pub mod step;
 pub mod trainer;
