@@ -24,7 +24,9 @@ pub struct DriveArgs {
     /// Metres between frames.
     #[arg(long, default_value_t = 30.0, value_parser = crate::args::positive)]
     pub spacing: f64,
-    /// Horizontal field of view of the camera, degrees (1…180).
+    /// Horizontal field of view of the camera, degrees (1…180): a
+    /// synthetic drive's; for an image sequence or KITTI drive, what a
+    /// model with a ground canvas lays each frame out from.
     #[arg(long, default_value_t = 90.0, value_parser = crate::args::fov_deg)]
     pub fov: f64,
     /// Lighting of the camera frames: sunny, overcast or dusk.

@@ -92,6 +92,14 @@ fn open_database(path: &Path, model: &Model, config: &LocalizerConfig) -> Result
 /// then frames from stdin until it ends.
 fn run_stream(a: LocalizeArgs) -> Result<()> {
     let model = load_model(&a.model)?;
+    if model.config.ground_canvas_deg > 0.0 {
+        bail!(
+            "{} lays each view on a {}° canvas from the camera's FOV, which --stream does not \
+             take yet: localize a --sequence with --fov instead",
+            a.model.display(),
+            model.config.ground_canvas_deg
+        );
+    }
     let config = a.filter.config_for(&model, &a.drive)?;
     let db = open_database(&a.db, &model, &config)?;
     let grid = *db.grid();
@@ -411,6 +419,14 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
             &a.output,
         )?
     } else {
+        if model.config.ground_canvas_deg > 0.0 {
+            eprintln!(
+                "note: {} lays each frame on a {}° canvas as a {}° view (--fov): give the camera's FOV",
+                a.model.display(),
+                model.config.ground_canvas_deg,
+                a.drive.fov
+            );
+        }
         let frames = match (&a.sequence, &a.kitti) {
             (Some(csv), None) => sequence_frames(csv, &grid, config.compass)?,
             (None, Some(dir)) => kitti_frames(
@@ -436,7 +452,11 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
             |k| {
                 let (path, f) = &frames[k];
                 Ok(FrameInput {
-                    image: read_image(path)?,
+                    image: rewag_net::preprocess::ground_view(
+                        read_image(path)?,
+                        a.drive.fov,
+                        &model.config,
+                    ),
                     ..f.clone()
                 })
             },

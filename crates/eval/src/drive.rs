@@ -94,7 +94,11 @@ impl DriveSpec {
             Odometry::Enu(f.odometry)
         };
         FrameInput {
-            image: city.view(&cam, self.condition),
+            image: rewag_net::preprocess::ground_view(
+                city.view(&cam, self.condition),
+                self.fov,
+                &model.config,
+            ),
             time: f.time,
             odometry,
             heading: (compass != Compass::Absent).then(|| f.compass + self.mount_yaw.to_radians()),

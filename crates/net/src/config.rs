@@ -226,6 +226,15 @@ pub struct NetConfig {
     /// serialized config when 0, so that models without it keep their hash.)
     #[serde(default, skip_serializing_if = "is_zero_f64")]
     pub tile_sector_deg: f64,
+    /// 0: every ground view is stretched to `ground_size`, whatever its
+    /// FOV. C > 0: a view is laid out on the image of a camera with the
+    /// same heading and focal length and a C° FOV (a narrower view shrunk
+    /// and centred, a wider one cut to C°), so that a pixel looks in the
+    /// same direction at every FOV ([`crate::preprocess::canvas`]). Every
+    /// view must then come with its FOV. (Left out of the serialized config
+    /// when 0, so that models without it keep their hash.)
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub ground_canvas_deg: f64,
 }
 
 fn is_zero(n: &usize) -> bool {
@@ -288,6 +297,7 @@ impl NetConfig {
             normalization: Normalization::ImageNet,
             heading_bins: 0,
             tile_sector_deg: 0.0,
+            ground_canvas_deg: 0.0,
         }
     }
 
@@ -302,6 +312,7 @@ impl NetConfig {
             normalization: Normalization::ImageNet,
             heading_bins: 0,
             tile_sector_deg: 0.0,
+            ground_canvas_deg: 0.0,
         }
     }
 
@@ -320,6 +331,7 @@ impl NetConfig {
             normalization: Normalization::ImageNet,
             heading_bins: 0,
             tile_sector_deg: 0.0,
+            ground_canvas_deg: 0.0,
         }
     }
 
@@ -435,6 +447,12 @@ impl NetConfig {
                 "tile_sector_deg {a} needs heading bins: the sector lies in front of the heading that faces up"
             ));
         }
+        let c = self.ground_canvas_deg;
+        if !(c.is_finite() && (0.0..180.0).contains(&c)) {
+            return Err(format!(
+                "ground_canvas_deg {c}: 0 (views stretched to ground_size) or a FOV in (0, 180)"
+            ));
+        }
         if self.heads > 256 {
             return Err(format!("{} heads: at most 256", self.heads));
         }
@@ -539,5 +557,29 @@ mod bin_tests {
         assert!(serde_json::to_string(&binned)
             .unwrap()
             .contains("tile_sector_deg"));
+    }
+
+    #[test]
+    fn a_ground_canvas_is_a_fov_and_left_out_when_off() {
+        let canvas = NetConfig {
+            ground_canvas_deg: 90.0,
+            ..NetConfig::tiny()
+        };
+        assert_eq!(canvas.validate(), Ok(()));
+        for c in [-1.0, 180.0, f64::INFINITY, f64::NAN] {
+            let bad = NetConfig {
+                ground_canvas_deg: c,
+                ..NetConfig::tiny()
+            };
+            assert!(
+                bad.validate().unwrap_err().contains("ground_canvas_deg"),
+                "{c}"
+            );
+        }
+        let plain = serde_json::to_string(&NetConfig::tiny()).unwrap();
+        assert!(!plain.contains("ground_canvas_deg"));
+        assert!(serde_json::to_string(&canvas)
+            .unwrap()
+            .contains("ground_canvas_deg"));
     }
 }

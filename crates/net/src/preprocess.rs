@@ -119,6 +119,59 @@ pub fn sector(tile: &RgbImage, half_angle_deg: f64, [height, width]: [usize; 2])
     })
 }
 
+/// A pinhole view of horizontal FOV `fov_deg` as the camera with the same
+/// heading and focal length and a `canvas_deg` FOV would show it, at the
+/// view's own size ([`crate::NetConfig::ground_canvas_deg`]). The two
+/// images differ by the scale r = tan(fov/2) / tan(canvas/2) about their
+/// centres: a narrower view (r < 1) is shrunk by r and centred, the
+/// canvas around it filled with its mean colour (what per-image
+/// normalization maps to 0); a wider one (r > 1) is cut to its central
+/// 1/r and scaled up. Stretching every view to one size instead hands the
+/// network a 60° view's street at 1.7 times the scale of a 90° one's.
+pub fn canvas(view: &RgbImage, fov_deg: f64, canvas_deg: f64) -> RgbImage {
+    use image::imageops::{crop_imm, replace, resize, FilterType};
+    let (w, h) = view.dimensions();
+    let half_tan = |deg: f64| (deg.clamp(1.0, 179.0).to_radians() / 2.0).tan();
+    let r = half_tan(fov_deg) / half_tan(canvas_deg);
+    let scaled = |side: u32, by: f64| ((f64::from(side) * by).round() as u32).clamp(1, side);
+    if r > 1.0 {
+        let (cw, ch) = (scaled(w, 1.0 / r), scaled(h, 1.0 / r));
+        let centre = crop_imm(view, (w - cw) / 2, (h - ch) / 2, cw, ch).to_image();
+        return resize(&centre, w, h, FilterType::Triangle);
+    }
+    let (cw, ch) = (scaled(w, r), scaled(h, r));
+    if (cw, ch) == (w, h) {
+        return view.clone();
+    }
+    let small = resize(view, cw, ch, FilterType::Triangle);
+    let n = f64::from(cw) * f64::from(ch);
+    let mut sum = [0.0f64; 3];
+    for px in small.pixels() {
+        for (s, &v) in sum.iter_mut().zip(&px.0) {
+            *s += f64::from(v);
+        }
+    }
+    let mean = sum.map(|s| (s / n).round() as u8);
+    let mut out = RgbImage::from_pixel(w, h, image::Rgb(mean));
+    replace(
+        &mut out,
+        &small,
+        i64::from((w - cw) / 2),
+        i64::from((h - ch) / 2),
+    );
+    out
+}
+
+/// The view as `config`'s ground branch takes it: on its canvas
+/// ([`canvas`]) when the model has one, else as it is.
+pub fn ground_view(view: RgbImage, fov_deg: f64, config: &NetConfig) -> RgbImage {
+    if config.ground_canvas_deg > 0.0 {
+        canvas(&view, fov_deg, config.ground_canvas_deg)
+    } else {
+        view
+    }
+}
+
 /// `img` at the fractional pixel (x, y), pixel centres at whole numbers.
 fn bilinear(img: &RgbImage, x: f64, y: f64) -> [u8; 3] {
     let (w, h) = (img.width() as i64, img.height() as i64);
@@ -139,8 +192,56 @@ fn bilinear(img: &RgbImage, x: f64, y: f64) -> [u8; 3] {
 
 #[cfg(test)]
 mod tests {
-    use super::sector;
+    use super::{canvas, sector};
     use image::{Rgb, RgbImage};
+
+    /// A 64 × 32 pinhole view of FOV `fov_deg` whose red and green are the
+    /// tangents of each pixel's direction right of and below the axis.
+    fn tangents(fov_deg: f64) -> RgbImage {
+        let f = 32.0 / (fov_deg.to_radians() / 2.0).tan();
+        let code = |t: f64| (128.0 + 100.0 * t).round().clamp(0.0, 255.0) as u8;
+        RgbImage::from_fn(64, 32, |x, y| {
+            let tx = (f64::from(x) + 0.5 - 32.0) / f;
+            let ty = (f64::from(y) + 0.5 - 16.0) / f;
+            Rgb([code(tx), code(ty), 60])
+        })
+    }
+
+    #[test]
+    fn a_view_on_its_canvas_looks_where_the_canvas_camera_looks() {
+        let wide = tangents(90.0);
+        // A 60° view on a 90° canvas: its pixels look where the 90° view's
+        // do, inside the central tan 30° / tan 45° of the image, and the
+        // canvas around it is one flat colour.
+        let narrow = canvas(&tangents(60.0), 60.0, 90.0);
+        assert_eq!(narrow.dimensions(), (64, 32));
+        for (x, y) in [(32, 16), (16, 10), (45, 20), (22, 12)] {
+            let (a, b) = (narrow.get_pixel(x, y).0, wide.get_pixel(x, y).0);
+            for c in 0..2 {
+                assert!(
+                    (a[c] as i32 - b[c] as i32).abs() <= 3,
+                    "({x}, {y}): {a:?} vs {b:?}"
+                );
+            }
+        }
+        let margin = narrow.get_pixel(2, 2).0;
+        assert_eq!(narrow.get_pixel(61, 29).0, margin);
+        assert_eq!(narrow.get_pixel(2, 29).0, margin);
+        assert_eq!(margin[2], 60, "the fill is the view's mean colour");
+        // A 100° view is cut to 90°: the 90° view, everywhere but its rim.
+        let cut = canvas(&tangents(100.0), 100.0, 90.0);
+        for (x, y) in [(4, 4), (32, 16), (60, 28)] {
+            let (a, b) = (cut.get_pixel(x, y).0, wide.get_pixel(x, y).0);
+            for c in 0..2 {
+                assert!(
+                    (a[c] as i32 - b[c] as i32).abs() <= 3,
+                    "({x}, {y}): {a:?} vs {b:?}"
+                );
+            }
+        }
+        // At the canvas's own FOV nothing changes.
+        assert_eq!(canvas(&wide, 90.0, 90.0), wide);
+    }
 
     /// A 64-px tile whose red is its column and green its row (×4).
     fn coordinates() -> RgbImage {

@@ -33,6 +33,14 @@ impl Model {
     fn load(path: PathBuf) -> PyResult<Self> {
         let inner = rewag_net::Model::load(&path, None, &burn::tensor::Device::flex())
             .map_err(|e| PyOSError::new_err(format!("loading {}: {e}", path.display())))?;
+        if inner.config.ground_canvas_deg > 0.0 {
+            // Its frames would need their FOV, which these calls do not take.
+            return Err(PyOSError::new_err(format!(
+                "{} lays views on a {}° ground canvas, which the Python bindings do not support yet",
+                path.display(),
+                inner.config.ground_canvas_deg
+            )));
+        }
         Ok(Self {
             inner: Arc::new(inner),
         })

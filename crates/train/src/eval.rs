@@ -290,9 +290,13 @@ pub fn recall_at(
         let Some(truth) = grid.locate(p) else {
             continue;
         };
-        let img = city.view(
-            &Camera::street(p, heading, fov_deg, view[0], view[1]),
-            condition,
+        let img = rewag_net::preprocess::ground_view(
+            city.view(
+                &Camera::street(p, heading, fov_deg, view[0], view[1]),
+                condition,
+            ),
+            fov_deg,
+            &model.config,
         );
         let QueryScores {
             scores,

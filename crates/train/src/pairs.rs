@@ -171,6 +171,9 @@ pub struct Example {
     /// Camera heading, radians clockwise from north.
     pub heading: f64,
     pub ground: RgbImage,
+    /// The ground view's horizontal FOV, degrees (for a model that lays
+    /// views on a canvas: `NetConfig::ground_canvas_deg`).
+    pub fov_deg: f64,
     pub positive: RgbImage,
     /// (pose − positive tile centre) / T.
     pub positive_offset: [f64; 2],
@@ -401,6 +404,7 @@ pub fn example_at(
         }
     });
     Example {
+        fov_deg: fov,
         position,
         heading,
         ground,
@@ -520,6 +524,7 @@ impl VigorExamples {
             }
         };
         Ok(Example {
+            fov_deg: fov,
             position: Enu::new(0.0, 0.0),
             heading,
             ground,

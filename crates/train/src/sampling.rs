@@ -135,6 +135,9 @@ pub fn batch_at(
                 ExampleSource::Vigor(v) => (usize::MAX, v.example(&cfg.pairs, &mut rng)?),
             };
             e.ground = augmented(cfg, e.ground, &mut rng);
+            // Laid out as the model takes any view: after the light has
+            // changed, as a camera's frame is.
+            e.ground = rewag_net::preprocess::ground_view(e.ground, e.fov_deg, &cfg.net);
             Ok((c, e))
         })
         .collect()

@@ -798,3 +798,57 @@ fn positives_cut_from_the_orthophoto_are_the_rendered_tiles() {
         assert_eq!(plain.ground, e.ground, "the view is the same");
     }
 }
+
+#[test]
+fn a_canvas_model_trains_on_views_laid_out_on_its_canvas() {
+    // 60-61° views for a model with a 90° canvas: each example keeps its
+    // FOV, and its view fills the central tan 30.5° / tan 45° of the image,
+    // the rim one flat colour; without the canvas the view fills it all.
+    let source = ExampleSource::Cities(vec![city()]);
+    let plain = TrainConfig {
+        batch: 6,
+        pairs: PairConfig {
+            fov_range_deg: Some([60.0, 61.0]),
+            ground_size: [64, 32],
+            ..small_pairs()
+        },
+        net: NetConfig {
+            ground_size: [32, 64],
+            ..NetConfig::tiny()
+        },
+        ..TrainConfig::default()
+    };
+    let on_canvas = TrainConfig {
+        net: NetConfig {
+            ground_canvas_deg: 90.0,
+            ..plain.net.clone()
+        },
+        ..plain.clone()
+    };
+    let rim_is_flat = |e: &Example| {
+        let g = &e.ground;
+        let corner = g.get_pixel(0, 0);
+        [
+            (63, 0),
+            (0, 31),
+            (63, 31),
+            (5, 16),
+            (58, 16),
+            (32, 2),
+            (32, 29),
+        ]
+        .iter()
+        .all(|&(x, y)| g.get_pixel(x, y) == corner)
+    };
+    let canvas = batch_at(&on_canvas, &source, 0).unwrap();
+    let stretched = batch_at(&plain, &source, 0).unwrap();
+    for ((_, c), (_, s)) in canvas.iter().zip(&stretched) {
+        assert!((60.0..61.0).contains(&c.fov_deg), "{}", c.fov_deg);
+        assert_eq!(c.ground.dimensions(), (64, 32));
+        assert!(rim_is_flat(c), "the canvas around a 60° view is flat");
+        // The same view, stretched: its centre is the canvas's centre
+        // scaled up, and its rim shows the street.
+        assert_eq!((c.position, c.heading), (s.position, s.heading));
+        assert!(!rim_is_flat(s));
+    }
+}

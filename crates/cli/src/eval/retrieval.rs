@@ -139,7 +139,11 @@ fn figures(a: &EvalArgs, test: &HeldOutCity, model: &Model, tiles: &[f32]) -> Re
     let [h, w] = model.config.ground_size;
     let camera =
         |w: usize, h: usize| Camera::street(p, heading, a.retrieval_fov, w as u32, h as u32);
-    let view = test.city.view(&camera(w, h), condition);
+    let view = rewag_net::preprocess::ground_view(
+        test.city.view(&camera(w, h), condition),
+        a.retrieval_fov,
+        &model.config,
+    );
     let offsets = eval::tile_offsets(grid, usize::from(a.retrieval_offsets));
     let q = eval::score_query(model, grid, tiles, &view, heading, truth, &offsets);
     let mut order: Vec<usize> = (0..q.scores.len()).collect();
