@@ -231,7 +231,9 @@ pub struct NetConfig {
     /// same heading and focal length and a C° FOV (a narrower view shrunk
     /// and centred, a wider one cut to C°), so that a pixel looks in the
     /// same direction at every FOV ([`crate::preprocess::canvas`]). Every
-    /// view must then come with its FOV. (Left out of the serialized config
+    /// view must then come with its FOV, and be a pinhole view (a VIGOR
+    /// panorama's equirectangular crop is one only approximately;
+    /// docs/experiments/ground-canvas.md). (Left out of the serialized config
     /// when 0, so that models without it keep their hash.)
     #[serde(default, skip_serializing_if = "is_zero_f64")]
     pub ground_canvas_deg: f64,
