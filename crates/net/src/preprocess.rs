@@ -207,6 +207,20 @@ mod tests {
         })
     }
 
+    /// Asserts that `a` and `b` code the same directions (red, green within 3)
+    /// at each of `points`.
+    fn looks_alike(a: &RgbImage, b: &RgbImage, points: &[(u32, u32)]) {
+        for &(x, y) in points {
+            let (pa, pb) = (a.get_pixel(x, y).0, b.get_pixel(x, y).0);
+            for c in 0..2 {
+                assert!(
+                    (pa[c] as i32 - pb[c] as i32).abs() <= 3,
+                    "({x}, {y}): {pa:?} vs {pb:?}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn a_view_on_its_canvas_looks_where_the_canvas_camera_looks() {
         let wide = tangents(90.0);
@@ -215,30 +229,14 @@ mod tests {
         // canvas around it is one flat colour.
         let narrow = canvas(&tangents(60.0), 60.0, 90.0);
         assert_eq!(narrow.dimensions(), (64, 32));
-        for (x, y) in [(32, 16), (16, 10), (45, 20), (22, 12)] {
-            let (a, b) = (narrow.get_pixel(x, y).0, wide.get_pixel(x, y).0);
-            for c in 0..2 {
-                assert!(
-                    (a[c] as i32 - b[c] as i32).abs() <= 3,
-                    "({x}, {y}): {a:?} vs {b:?}"
-                );
-            }
-        }
+        looks_alike(&narrow, &wide, &[(32, 16), (16, 10), (45, 20), (22, 12)]);
         let margin = narrow.get_pixel(2, 2).0;
         assert_eq!(narrow.get_pixel(61, 29).0, margin);
         assert_eq!(narrow.get_pixel(2, 29).0, margin);
         assert_eq!(margin[2], 60, "the fill is the view's mean colour");
         // A 100° view is cut to 90°: the 90° view, everywhere but its rim.
         let cut = canvas(&tangents(100.0), 100.0, 90.0);
-        for (x, y) in [(4, 4), (32, 16), (60, 28)] {
-            let (a, b) = (cut.get_pixel(x, y).0, wide.get_pixel(x, y).0);
-            for c in 0..2 {
-                assert!(
-                    (a[c] as i32 - b[c] as i32).abs() <= 3,
-                    "({x}, {y}): {a:?} vs {b:?}"
-                );
-            }
-        }
+        looks_alike(&cut, &wide, &[(4, 4), (32, 16), (60, 28)]);
         // At the canvas's own FOV nothing changes.
         assert_eq!(canvas(&wide, 90.0, 90.0), wide);
     }
