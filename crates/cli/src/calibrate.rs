@@ -35,8 +35,16 @@ pub struct CalibrateArgs {
     /// Validation views to measure the noise on.
     #[arg(long, default_value_t = 500)]
     views: usize,
-    /// Store σ in the model file (its weights and hash unchanged, so its
-    /// databases stay valid); without it, only print.
+    /// Use the model mirrored or not (true / false; default: as the file
+    /// says): each view and tile also described as its mirror image, a
+    /// score the mean of both matches' (docs/experiments/mirror.md). Its σ
+    /// is measured so and, with --write, stored with it. This changes the
+    /// descriptors and the hash, so databases built before must be rebuilt.
+    #[arg(long, value_name = "BOOL")]
+    mirror: Option<bool>,
+    /// Store σ in the model file (its weights unchanged, and its hash too
+    /// unless --mirror changes it, so its databases stay valid); without
+    /// it, only print.
     #[arg(long)]
     write: bool,
 }
@@ -49,6 +57,20 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
     );
     ensure!(a.views > 0, "--views must be at least 1");
     let mut model = load_model(&a.model)?;
+    if let Some(mirror) = a.mirror {
+        if mirror != model.config.mirror {
+            eprintln!(
+                "using the model {}mirrored: its descriptors and hash change{}",
+                if mirror { "" } else { "un" },
+                if a.write {
+                    "; rebuild its databases"
+                } else {
+                    ""
+                }
+            );
+        }
+        model.config.mirror = mirror;
+    }
     let tiling = rewag_eval::tiling_for(&model, a.tile_side, a.tile_stride)?;
     eprintln!(
         "measuring on {} views of the validation city (organic, seed 202), {}° FOV, {:?}, tiles of {} m every {} m …",
@@ -75,7 +97,15 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         model
             .save(&a.model)
             .with_context(|| format!("writing σ into {}", a.model.display()))?;
-        println!("wrote σ = {stored} into {}", a.model.display());
+        println!(
+            "wrote σ = {stored}{} into {}",
+            if model.config.mirror {
+                " (mirrored)"
+            } else {
+                ""
+            },
+            a.model.display()
+        );
     }
     Ok(())
 }

@@ -160,3 +160,37 @@ fn killed_training_resumes_where_it_stopped() {
         String::from_utf8_lossy(&other.stderr)
     );
 }
+
+#[test]
+fn a_mirrored_recipe_trains_the_plain_model_and_saves_it_mirrored() {
+    // `[net] mirror` is how the weights are used: the run (mining,
+    // validation, checkpoints) is the plain recipe's, the file says mirror.
+    let dir = tempfile::tempdir().unwrap();
+    let plain = config(dir.path(), "plain");
+    let mirrored = config(dir.path(), "mirrored");
+    let text = std::fs::read_to_string(&mirrored)
+        .unwrap()
+        .replace("[net]\n", "[net]\nmirror = true\n");
+    std::fs::write(&mirrored, text).unwrap();
+    for cfg in [&plain, &mirrored] {
+        let out = train(cfg).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let load = |name: &str| {
+        rewag_net::Model::load(
+            &dir.path().join(format!("{name}.safetensors")),
+            None,
+            &burn::tensor::Device::flex(),
+        )
+        .unwrap()
+    };
+    let (plain, mut mirrored) = (load("plain"), load("mirrored"));
+    assert!(mirrored.config.mirror && !plain.config.mirror);
+    assert_ne!(mirrored.hash(), plain.hash());
+    mirrored.config.mirror = false;
+    assert_eq!(mirrored.hash(), plain.hash(), "the weights differ");
+}

@@ -237,10 +237,25 @@ pub struct NetConfig {
     /// when 0, so that models without it keep their hash.)
     #[serde(default, skip_serializing_if = "is_zero_f64")]
     pub ground_canvas_deg: f64,
+    /// Test-time mirroring: a view and a tile are each also described
+    /// mirrored left to right, and the descriptor is the two halves end to
+    /// end, so a score is the mean of the two matches' (the pose mirrored
+    /// too, which keeps the descriptor affine in it: DESIGN.md §3's
+    /// shortcut holds; docs/experiments/mirror.md). Twice the descriptor
+    /// and a frame's backbone passes. How the weights are used, not how
+    /// they are trained: training, mining and validation see the plain
+    /// model. (Left out of the serialized config when off, so that models
+    /// without it keep their hash.)
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub mirror: bool,
 }
 
 fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 fn is_zero_f64(v: &f64) -> bool {
@@ -300,6 +315,7 @@ impl NetConfig {
             heading_bins: 0,
             tile_sector_deg: 0.0,
             ground_canvas_deg: 0.0,
+            mirror: false,
         }
     }
 
@@ -315,6 +331,7 @@ impl NetConfig {
             heading_bins: 0,
             tile_sector_deg: 0.0,
             ground_canvas_deg: 0.0,
+            mirror: false,
         }
     }
 
@@ -334,6 +351,7 @@ impl NetConfig {
             heading_bins: 0,
             tile_sector_deg: 0.0,
             ground_canvas_deg: 0.0,
+            mirror: false,
         }
     }
 
@@ -361,9 +379,30 @@ impl NetConfig {
         2.0 * (k * ((p + pose_dim) * h + h * p + p * c)) as f64
     }
 
-    /// Descriptor length K·C.
+    /// Descriptor length: K·C, twice that when mirrored ([`Self::mirror`]).
     pub fn descriptor_dim(&self) -> usize {
+        self.head_dim() * if self.mirror { 2 } else { 1 }
+    }
+
+    /// What one SAFA head pass gives: K·C (the descriptor a network is
+    /// trained on).
+    pub fn head_dim(&self) -> usize {
         self.heads * self.backbone.channels()
+    }
+
+    /// The sign each pose component takes when the view and the tile are
+    /// mirrored left to right: the heading's sine and the offset along the
+    /// tile's columns change sign. The columns point east in a north-up
+    /// tile and along the turned tile's right with heading bins, as
+    /// [`Self::tile_pose`] gives it.
+    pub fn mirror_signs(&self) -> [f32; 4] {
+        match self.pose {
+            PoseEncoding::Full => [1.0, -1.0, -1.0, 1.0],
+            // (cos ψ, sin ψ, along, across): the camera's right (across) flips.
+            PoseEncoding::CameraFrame => [1.0, -1.0, 1.0, -1.0],
+            PoseEncoding::HeadingOnly => [1.0, -1.0, 1.0, 1.0],
+            PoseEncoding::None => [1.0; 4],
+        }
     }
 
     /// Learnable parameters of both branches: convolutions and SAFA heads
@@ -528,7 +567,7 @@ mod tests {
 
 #[cfg(test)]
 mod bin_tests {
-    use super::NetConfig;
+    use super::{NetConfig, PoseEncoding};
 
     #[test]
     fn a_tile_sector_needs_heading_bins_and_a_half_angle() {
@@ -559,6 +598,39 @@ mod bin_tests {
         assert!(serde_json::to_string(&binned)
             .unwrap()
             .contains("tile_sector_deg"));
+    }
+
+    #[test]
+    fn mirror_signs_mirror_the_pose() {
+        // Mirrored left to right, a pose at heading ψ and offset (δx, δy)
+        // in the tile's (column, row-up) axes is at −ψ and (−δx, δy).
+        for pose in [
+            PoseEncoding::Full,
+            PoseEncoding::CameraFrame,
+            PoseEncoding::HeadingOnly,
+            PoseEncoding::None,
+        ] {
+            let c = NetConfig {
+                pose,
+                ..NetConfig::tiny()
+            };
+            for (h, dx, dy) in [
+                (0.4f32, 0.3f32, -0.2f32),
+                (-2.5, -0.1, 0.45),
+                (3.1, 0.25, 0.0),
+            ] {
+                let u = pose.encode(h, dx, dy);
+                let want = pose.encode(-h, -dx, dy);
+                for i in 0..4 {
+                    let got = u[i] * c.mirror_signs()[i];
+                    assert!((got - want[i]).abs() < 1e-6, "{pose:?} {i}: {got} {want:?}");
+                }
+            }
+        }
+        // Left out of the serialized config when off, so older hashes hold.
+        assert!(!serde_json::to_string(&NetConfig::tiny())
+            .unwrap()
+            .contains("mirror"));
     }
 
     #[test]

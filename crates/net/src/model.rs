@@ -77,6 +77,8 @@ pub enum ModelError {
 pub struct GroundFrame {
     /// F as [C, P].
     pub features: Tensor<2>,
+    /// The mirror image's F, when the model is mirrored.
+    pub mirrored: Option<Tensor<2>>,
 }
 
 const CONFIG_KEY: &str = "rewag.config";
@@ -135,10 +137,27 @@ impl Model {
 
     /// Unit descriptors of satellite tiles of any size (resized to the
     /// model's input), row-major [tiles × D]: what a database stores.
+    /// Mirrored ([`NetConfig::mirror`]): each row is the tile's and its
+    /// mirror image's, each over √2.
     pub fn tile_descriptors(&self, tiles: &[&image::RgbImage]) -> Vec<f32> {
         let c = &self.config;
-        let d = self.satellite(crate::preprocess::tiles(tiles, c, &self.device));
-        flat(d)
+        let plain = flat(self.satellite(crate::preprocess::tiles(tiles, c, &self.device)));
+        if !c.mirror {
+            return plain;
+        }
+        let flipped: Vec<image::RgbImage> = tiles
+            .iter()
+            .map(|t| image::imageops::flip_horizontal(*t))
+            .collect();
+        let refs: Vec<&image::RgbImage> = flipped.iter().collect();
+        let mirrored = flat(self.satellite(crate::preprocess::tiles(&refs, c, &self.device)));
+        let half = c.head_dim();
+        let scale = std::f32::consts::FRAC_1_SQRT_2;
+        plain
+            .chunks_exact(half)
+            .zip(mirrored.chunks_exact(half))
+            .flat_map(|(a, b)| a.iter().chain(b).map(|v| v * scale))
+            .collect()
     }
 
     /// Unit descriptors [B, K·C] of ground images [B, 3, H, W] at poses
@@ -151,29 +170,81 @@ impl Model {
             .forward(f.reshape([b, c, h * w]), poses)
     }
 
-    /// The backbone pass of one ground image [1, 3, H, W].
+    /// The backbone pass of one ground image [1, 3, H, W] (and of its
+    /// mirror image, in one batch, when the model is mirrored).
     pub fn ground_frame(&self, image: Tensor<4>) -> GroundFrame {
-        let f = self.net.ground_backbone.forward(image);
-        let [_, c, h, w] = f.dims();
+        let images = if self.config.mirror {
+            Tensor::cat(vec![image.clone(), image.flip([3])], 0)
+        } else {
+            image
+        };
+        let f = self.net.ground_backbone.forward(images);
+        let [b, c, h, w] = f.dims();
+        let mut each = f.reshape([b, c, h * w]).chunk(b, 0).into_iter();
+        let mut next = || each.next().map(|t| t.reshape([c, h * w]));
         GroundFrame {
-            features: f.reshape([c, h * w]),
+            features: next().expect("one image"),
+            mirrored: next(),
         }
     }
 
     /// The direct evaluation: the full SAFA head once per pose [N, d].
+    /// Mirrored: the head on the mirror image's features at the mirrored
+    /// poses, end to end with the plain one, normalized as one vector.
     pub fn ground_at_poses(&self, frame: &GroundFrame, poses: Tensor<2>) -> Tensor<2> {
-        self.net
-            .ground_head
-            .forward_shared(frame.features.clone(), poses)
+        let head = &self.net.ground_head;
+        let Some(mirrored) = &frame.mirrored else {
+            return head.forward_shared(frame.features.clone(), poses);
+        };
+        let d = poses.dims()[1];
+        let signs = Tensor::<1>::from_data(
+            TensorData::new(self.config.mirror_signs()[..d].to_vec(), [d]),
+            &self.device,
+        );
+        let flipped = poses.clone() * signs.unsqueeze_dim::<2>(0);
+        crate::safa::l2_normalize(Tensor::cat(
+            vec![
+                head.descriptors_shared(frame.features.clone(), poses),
+                head.descriptors_shared(mirrored.clone(), flipped),
+            ],
+            1,
+        ))
     }
 
-    /// g0 and G of one frame (the shortcut's per-frame basis).
+    /// g0 and G of one frame (the shortcut's per-frame basis). Mirrored:
+    /// both halves' end to end, the mirror image's G with its columns
+    /// signed by [`NetConfig::mirror_signs`], so that g(u) stays affine.
     pub fn pose_basis(&self, frame: &GroundFrame) -> PoseBasis {
+        let plain = self.head_basis(&frame.features);
+        let Some(mirrored) = &frame.mirrored else {
+            return plain;
+        };
+        let other = self.head_basis(mirrored);
+        let d = self.config.pose.dim();
+        let signs = self.config.mirror_signs();
+        let mut g = plain.g;
+        g.extend(
+            other
+                .g
+                .chunks_exact(d.max(1))
+                .flat_map(|row| row.iter().zip(signs).map(|(v, s)| v * s)),
+        );
+        let mut g0 = plain.g0;
+        g0.extend(other.g0);
+        PoseBasis {
+            encoding: plain.encoding,
+            g0,
+            g,
+        }
+    }
+
+    /// g0 and G of one backbone output F [C, P] through the ground head.
+    fn head_basis(&self, features: &Tensor<2>) -> PoseBasis {
         let head = &self.net.ground_head;
-        let [c, p] = frame.features.dims();
+        let [c, p] = features.dims();
         let [k, zin, h] = head.w1.val().dims();
         let d = zin - p;
-        let f = flat(frame.features.clone());
+        let f = flat(features.clone());
         let (w1, b1, w2, b2) = (
             flat(head.w1.val()),
             flat(head.b1.val()),
@@ -217,7 +288,7 @@ impl Model {
             }
         }
         let basis = Tensor::<2>::from_data(TensorData::new(basis, [p, cols]), &self.device);
-        let prod = flat(frame.features.clone().matmul(basis)); // [C, K·(1+d)]
+        let prod = flat(features.clone().matmul(basis)); // [C, K·(1+d)]
         let dim = k * c;
         let (mut g0, mut g) = (vec![0.0f32; dim], vec![0.0f32; dim * d]);
         for kk in 0..k {

@@ -83,16 +83,19 @@ impl Safa {
     /// Descriptors [N, K·C] of one frame's features F [C, P] at N poses [N, d]
     /// (the direct per-particle evaluation).
     pub fn forward_shared(&self, features: Tensor<2>, pose: Tensor<2>) -> Tensor<2> {
+        l2_normalize(self.descriptors_shared(features, pose))
+    }
+
+    /// [`Self::forward_shared`] before the normalization.
+    pub fn descriptors_shared(&self, features: Tensor<2>, pose: Tensor<2>) -> Tensor<2> {
         let [c, p] = features.dims();
         let [n, _] = pose.dims();
         let m = features.clone().max_dim(0).reshape([1, p]).repeat_dim(0, n);
         let a = self.attention(m, Some(pose)); // [N, K, P]
         let k = self.heads();
-        let g = a
-            .reshape([n * k, p])
+        a.reshape([n * k, p])
             .matmul(features.transpose())
-            .reshape([n, k * c]);
-        l2_normalize(g)
+            .reshape([n, k * c])
     }
 
     pub fn export(&self, prefix: &str, out: &mut NamedTensors) {

@@ -24,16 +24,22 @@ fn to_vec(t: Tensor<2>) -> Vec<f32> {
 #[test]
 fn shortcut_equals_direct_evaluation_at_10000_poses() {
     let device = Device::flex();
-    for (seed, pose) in [
-        (1u64, PoseEncoding::Full),
-        (2, PoseEncoding::HeadingOnly),
-        (3, PoseEncoding::None),
-        (4, PoseEncoding::CameraFrame),
+    // Mirrored models too: two frames' bases end to end, the second's pose
+    // mirrored (NetConfig::mirror).
+    for (seed, pose, mirror) in [
+        (1u64, PoseEncoding::Full, false),
+        (2, PoseEncoding::HeadingOnly, false),
+        (3, PoseEncoding::None, false),
+        (4, PoseEncoding::CameraFrame, false),
+        (5, PoseEncoding::Full, true),
+        (2, PoseEncoding::HeadingOnly, true),
+        (7, PoseEncoding::CameraFrame, true),
     ] {
         let mut config = NetConfig::small();
         config.sat_size = [64, 64];
         config.ground_size = [64, 32];
         config.pose = pose;
+        config.mirror = mirror;
         let mut model = Model::new(config, &device, seed).unwrap();
         // Larger pose weights than SAFA's init, so the pose really matters.
         let [_, zin, _] = model.net.ground_head.w1.val().dims();
@@ -43,8 +49,16 @@ fn shortcut_equals_direct_evaluation_at_10000_poses() {
             .reshape([1, zin, 1]);
         model.net.ground_head.w1 =
             burn::module::Param::from_tensor(model.net.ground_head.w1.val() * scale);
-        let tiles = to_vec(model.satellite(noise([12, 3, 64, 64], 124, &device)));
+        // Unit tile descriptors: a mirrored model's are two unit halves
+        // over √2 (any two do for the algebra).
+        let halves = if mirror { 2 } else { 1 };
+        let tiles: Vec<f32> =
+            to_vec(model.satellite(noise([12 * halves, 3, 64, 64], 124, &device)))
+                .into_iter()
+                .map(|v| v / (halves as f32).sqrt())
+                .collect();
         let dim = model.config.descriptor_dim();
+        assert_eq!(tiles.len(), 12 * dim);
         let frame = model.ground_frame(noise([1, 3, 64, 32], 814, &device));
         let scorer = FrameScorer::new(model.pose_basis(&frame));
 
@@ -99,6 +113,7 @@ fn shortcut_equals_direct_evaluation_at_10000_poses() {
                 Headings::Shared(_) => "shared heading",
                 Headings::PerParticle(_) => "per-particle headings",
             };
+            let which = format!("{which}{}", if mirror { ", mirrored" } else { "" });
             eprintln!(
                 "{pose:?}, {which}: max |shortcut − direct| = {worst:e}, similarities in {spread:?}"
             );

@@ -19,7 +19,7 @@ use rand_pcg::Pcg64Mcg;
 use rewag_geo::{Enu, SearchArea, TileGrid, Tiling};
 use rewag_net::Model;
 use rewag_world::{City, CityConfig, Condition, Style};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// What the loop reports as it goes.
 #[derive(Debug, Clone, PartialEq)]
@@ -119,6 +119,27 @@ pub fn optimizer() -> ModuleOptimizer {
 /// The model on the plain CPU device, for inference and saving without
 /// the autodiff tape (its tensors unwrapped: a clone of the training
 /// model's would record every operation for a backward pass never taken).
+/// The weights of `path` to start from, of the architecture `net` (plain):
+/// a mirrored file holds the same weights as a plain one.
+fn init_from(
+    path: &Path,
+    net: &rewag_net::NetConfig,
+    device: &Device,
+) -> Result<Model, TrainError> {
+    let mut model = Model::load(path, None, device)?;
+    model.config.mirror = false;
+    if model.config != *net {
+        let text = |c: &rewag_net::NetConfig| serde_json::to_string(c).expect("config serializes");
+        return Err(rewag_net::ModelError::Mismatch {
+            path: path.display().to_string(),
+            file: text(&model.config),
+            asked: text(net),
+        }
+        .into());
+    }
+    Ok(model)
+}
+
 pub fn inference_copy(model: &Model) -> Model {
     use burn::module::Module;
     Model {
@@ -177,6 +198,22 @@ pub fn train(
     resume: bool,
     mut report: impl FnMut(Event),
 ) -> Result<Option<Recall>, TrainError> {
+    // Mirroring is how the weights are used, not how they are trained
+    // (`NetConfig::mirror`): the run sees the plain model, the file says it.
+    let mirror = cfg.net.mirror;
+    let plain_cfg;
+    let cfg = if mirror {
+        plain_cfg = TrainConfig {
+            net: rewag_net::NetConfig {
+                mirror: false,
+                ..cfg.net.clone()
+            },
+            ..cfg.clone()
+        };
+        &plain_cfg
+    } else {
+        cfg
+    };
     let tiling = cfg.check()?;
     let source = ExampleSource::open(cfg)?;
     let val = City::new(cfg.validation_city).map_err(|e| TrainError::Config(e.to_string()))?;
@@ -197,7 +234,7 @@ pub fn train(
         }
         None => {
             let model = match &cfg.init {
-                Some(path) => Model::load(path, Some(&cfg.net), &device)?,
+                Some(path) => init_from(path, &cfg.net, &device)?,
                 None => Model::initialized(cfg.net.clone(), cfg.conv_init, &device, cfg.seed)?,
             };
             (0, model, optimizer(), Temperature::default(), None)
@@ -292,6 +329,7 @@ pub fn train(
     if matches!(source, ExampleSource::Cities(_)) {
         trained.tiling = Some(tiling);
     }
+    trained.config.mirror = mirror;
     trained.save(&cfg.out)?;
     report(Event::Saved {
         path: cfg.out.clone(),
