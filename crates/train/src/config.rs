@@ -124,6 +124,14 @@ pub struct TrainConfig {
     /// false, so that earlier checkpoints keep their fingerprint.)
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub orthophotos: bool,
+    /// Mirror each example left to right with probability ½, after mining:
+    /// its view and every tile it carries flipped, its poses scored
+    /// mirrored (`Example::mirror`). A street mirrored is a street, so the
+    /// model sees twice the scenes; the test-time counterpart is
+    /// `[net] mirror` (docs/experiments/mirror.md). (Left out of the
+    /// serialized config when false.)
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub mirror_examples: bool,
     pub out: PathBuf,
     /// A model file to start from instead of a fresh initialization (fine-
     /// tuning); its architecture must be `net`.
@@ -202,6 +210,7 @@ impl Default for TrainConfig {
             wrong_heading_negatives: false,
             best_offset_negatives: false,
             orthophotos: false,
+            mirror_examples: false,
             mining_turns: false,
             semi_positive_triplets: false,
             anywhere_negatives: 0,

@@ -194,6 +194,30 @@ pub struct Example {
     /// The positive tile as a particle at a wrong heading would see it:
     /// rendered when [`ExampleTiles::turned`] asks for it.
     pub turned: Option<TurnedTile>,
+    /// Whether [`Example::mirror`] has mirrored it (an odd number of times).
+    pub mirrored: bool,
+}
+
+impl Example {
+    /// Mirrors the example left to right: the view and every tile it
+    /// carries flipped about their vertical axes, and its poses marked to
+    /// be scored mirrored (`NetConfig::mirror_signs`, in the plan of its
+    /// step). Each (view, tile) pair is then a pair of a mirrored city at
+    /// the mirrored pose, whichever way the tile is turned. Its position,
+    /// heading and offsets stay the real ones, which the batch's checks
+    /// (a positive never another's negative) are made on.
+    pub fn mirror(&mut self) {
+        use image::imageops::flip_horizontal_in_place as flip;
+        flip(&mut self.ground);
+        flip(&mut self.positive);
+        for tile in [&mut self.semi, &mut self.hard].into_iter().flatten() {
+            flip(tile);
+        }
+        if let Some(t) = &mut self.turned {
+            flip(&mut t.image);
+        }
+        self.mirrored = !self.mirrored;
+    }
 }
 
 /// The positive tile turned for a wrong heading (at least
@@ -416,6 +440,7 @@ pub fn example_at(
         hard_centre: centre(hard_offset),
         up,
         turned,
+        mirrored: false,
     }
 }
 
@@ -536,6 +561,7 @@ impl VigorExamples {
             hard_centre: Enu::new(0.0, 0.0),
             turned: None,
             up: None,
+            mirrored: false,
         })
     }
 }

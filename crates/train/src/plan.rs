@@ -195,6 +195,7 @@ impl Plan {
         let (mut poses, mut targets) = (Vec::with_capacity(b * n), Vec::with_capacity(b * n));
         let mut valid = Vec::with_capacity(b * (tn + extra));
         for (i, e) in batch.iter().enumerate() {
+            let first = poses.len();
             let psi = e.heading;
             // Every tile of the example is turned alike (or north-up).
             let at_heading = |psi: f64, o: [f64; 2]| c.encode_in(e.up, psi, o[0], o[1]);
@@ -226,6 +227,14 @@ impl Plan {
                 poses.push(c.encode_in(Some(t.up), t.heading, o[0], o[1]));
             } else if turned {
                 poses.push(at_heading(wrong_heading(e.heading, rng), e.positive_offset));
+            }
+            if e.mirrored {
+                let signs = c.mirror_signs();
+                for u in &mut poses[first..] {
+                    for (v, s) in u.iter_mut().zip(signs) {
+                        *v *= s;
+                    }
+                }
             }
             // The turned tile, or the positive itself at the wrong heading.
             let turned_target = if own_turn { 3 * b + a + i } else { i };
@@ -307,5 +316,92 @@ impl Plan {
             neg,
             valid: Tensor::from_data(TensorData::new(self.valid.clone(), [b, m]), device),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Negatives, Plan};
+    use crate::pairs::{example, ExampleTiles, PairConfig};
+    use burn::tensor::Device;
+    use rand::SeedableRng;
+    use rand_pcg::Pcg64Mcg;
+    use rewag_net::{Model, NetConfig};
+    use rewag_world::{City, CityConfig, Style};
+
+    #[test]
+    fn a_mirrored_example_is_scored_at_its_mirrored_poses() {
+        let city = City::new(CityConfig {
+            seed: 3,
+            style: Style::Grid,
+            size: 800.0,
+            origin: None,
+        })
+        .unwrap();
+        let model = Model::new(
+            NetConfig {
+                heading_bins: 8,
+                ..NetConfig::tiny()
+            },
+            &Device::flex(),
+            1,
+        )
+        .unwrap();
+        let pairs = PairConfig {
+            tile_px: 32,
+            ground_size: [32, 16],
+            ..PairConfig::default()
+        };
+        let tiles = ExampleTiles {
+            semi: true,
+            hard: true,
+            heading_bins: 8,
+            turned: true,
+        };
+        let mut rng = Pcg64Mcg::seed_from_u64(5);
+        let batch: Vec<_> = (0..3)
+            .map(|_| example(&city, &pairs, tiles, &mut rng))
+            .collect();
+        let mut mirrored = batch.clone();
+        mirrored[1].mirror();
+        let negatives = Negatives {
+            tile_side: Some(pairs.tile_side),
+            wrong_offset: true,
+            wrong_heading: true,
+            best_offset: false,
+        };
+        let plan = |b: &[crate::pairs::Example]| {
+            Plan::new(&model, b, &[], negatives, &mut Pcg64Mcg::seed_from_u64(9))
+        };
+        let (plain, flipped) = (plan(&batch), plan(&mirrored));
+        // Example 1's poses, and only its, are the mirror images of the
+        // plain plan's; what they are scored against and which count is
+        // the same.
+        let signs = model.config.mirror_signs();
+        assert_ne!(plain.poses, flipped.poses);
+        for (k, (a, b)) in plain.poses.iter().zip(&flipped.poses).enumerate() {
+            let s = if k / plain.n == 1 { signs } else { [1.0; 4] };
+            assert_eq!(*b, std::array::from_fn(|i| a[i] * s[i]), "pose {k}");
+        }
+        assert_eq!(plain.targets, flipped.targets);
+        assert_eq!(plain.valid, flipped.valid);
+        // Its view and tiles are flipped about their vertical axes.
+        let (g, m) = (&batch[1].ground, &mirrored[1].ground);
+        assert_ne!(g, m);
+        for (x, y, p) in g.enumerate_pixels() {
+            assert_eq!(m.get_pixel(g.width() - 1 - x, y), p);
+        }
+        let turned = |e: &crate::pairs::Example| e.turned.as_ref().unwrap().image.clone();
+        assert_eq!(
+            turned(&mirrored[1]),
+            image::imageops::flip_horizontal(&turned(&batch[1]))
+        );
+        // Mirrored twice, it is the example drawn.
+        mirrored[1].mirror();
+        let e = &mirrored[1];
+        assert!(!e.mirrored);
+        assert!(e.ground == batch[1].ground && e.positive == batch[1].positive);
+        assert!(e.semi == batch[1].semi && e.hard == batch[1].hard);
+        assert_eq!(turned(e), turned(&batch[1]));
     }
 }

@@ -382,7 +382,15 @@ pub fn train_step(
             e.ensure_hard(&cities[*c], &cfg.pairs);
         }
     }
-    let batch: Vec<Example> = batch.into_iter().map(|(_, e)| e).collect();
+    let mut batch: Vec<Example> = batch.into_iter().map(|(_, e)| e).collect();
+    if cfg.mirror_examples {
+        let mut rng = seeded(cfg.seed, 7, step as u64);
+        for e in &mut batch {
+            if rand::Rng::random_bool(&mut rng, 0.5) {
+                e.mirror();
+            }
+        }
+    }
     let (model, loss) = optimize(
         model,
         opt,
