@@ -4,11 +4,12 @@
 //! the filter (motion, weights, resampling, estimate), plus the whole
 //! `Localizer::step`. The shipped model (`models/synthetic-bins16-120m.safetensors`,
 //! or the model file `REWAG_BENCH_MODEL` names, to compare two in one
-//! session) over a 1.8 km synthetic city (900 tiles).
+//! session) over a 1.8 km synthetic city, on the tiles the model was
+//! trained on (the shipped one's: 120 m every 60 m, 900 tiles).
 //!
 //! `shortcut/half-stride` scores the same particles against a database of
-//! the same 60 m tiles centred every 30 m (four times the tiles, overlapping
-//! by half: `TileGrid::with_stride`).
+//! the same tiles centred every half stride (four times the tiles:
+//! `TileGrid::with_stride`).
 //!
 //! `shortcut/per-particle-headings` and `whole-step/no-compass` are the
 //! same with a heading per particle (`--no-compass`): each particle's pose
@@ -54,12 +55,15 @@ fn bench_frame(c: &mut Criterion) {
     })
     .unwrap();
     let dir = tempfile::tempdir().unwrap();
+    // The tiles the model was trained on (the shipped one: 120 m every
+    // 60 m), every stride metres.
+    let side = model.tiling_or_paper().side;
     let database = |stride: f64, name: &str| {
         build(
             &dir.path().join(name),
             &model,
             &mut CitySource { city: &city },
-            TileGrid::with_stride(*city.area(), 60.0, stride).unwrap(),
+            TileGrid::with_stride(*city.area(), side, stride).unwrap(),
             BuildOptions {
                 tile_px: model.config.tile_px(),
                 batch: 64,
@@ -68,8 +72,9 @@ fn bench_frame(c: &mut Criterion) {
         )
         .unwrap()
     };
-    let db = database(60.0, "db.safetensors");
-    let half_stride = database(30.0, "half-stride.safetensors");
+    let stride = model.tiling_or_paper().stride;
+    let db = database(stride, "db.safetensors");
+    let half_stride = database(stride / 2.0, "half-stride.safetensors");
     let [h, w] = model.config.ground_size;
     let image = city.view(
         &Camera::street(Enu::new(0.0, 0.0), 0.3, 90.0, w as u32, h as u32),
