@@ -57,13 +57,13 @@ fn bench_frame(c: &mut Criterion) {
     let dir = tempfile::tempdir().unwrap();
     // The tiles the model was trained on (the shipped one: 120 m every
     // 60 m), every stride metres.
-    let side = model.tiling_or_paper().side;
+    let tiling = model.tiling_or_paper();
     let database = |stride: f64, name: &str| {
         build(
             &dir.path().join(name),
             &model,
             &mut CitySource { city: &city },
-            TileGrid::with_stride(*city.area(), side, stride).unwrap(),
+            TileGrid::with_stride(*city.area(), tiling.side, stride).unwrap(),
             BuildOptions {
                 tile_px: model.config.tile_px(),
                 batch: 64,
@@ -72,9 +72,8 @@ fn bench_frame(c: &mut Criterion) {
         )
         .unwrap()
     };
-    let stride = model.tiling_or_paper().stride;
-    let db = database(stride, "db.safetensors");
-    let half_stride = database(stride / 2.0, "half-stride.safetensors");
+    let db = database(tiling.stride, "db.safetensors");
+    let half_stride = database(tiling.stride / 2.0, "half-stride.safetensors");
     let [h, w] = model.config.ground_size;
     let image = city.view(
         &Camera::street(Enu::new(0.0, 0.0), 0.3, 90.0, w as u32, h as u32),

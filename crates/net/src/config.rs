@@ -405,6 +405,12 @@ impl NetConfig {
         }
     }
 
+    /// u of the mirrored pose: u signed by [`Self::mirror_signs`].
+    pub fn mirror_pose(&self, u: [f32; 4]) -> [f32; 4] {
+        let s = self.mirror_signs();
+        std::array::from_fn(|i| u[i] * s[i])
+    }
+
     /// Learnable parameters of both branches: convolutions and SAFA heads
     /// (`crate::safa`), as an f64 so that a nonsense config cannot overflow.
     pub fn parameters(&self) -> f64 {
@@ -619,11 +625,13 @@ mod bin_tests {
                 (-2.5, -0.1, 0.45),
                 (3.1, 0.25, 0.0),
             ] {
-                let u = pose.encode(h, dx, dy);
+                let got = c.mirror_pose(pose.encode(h, dx, dy));
                 let want = pose.encode(-h, -dx, dy);
                 for i in 0..4 {
-                    let got = u[i] * c.mirror_signs()[i];
-                    assert!((got - want[i]).abs() < 1e-6, "{pose:?} {i}: {got} {want:?}");
+                    assert!(
+                        (got[i] - want[i]).abs() < 1e-6,
+                        "{pose:?} {i}: {got:?} {want:?}"
+                    );
                 }
             }
         }

@@ -47,14 +47,13 @@ fn mirror_images_at_the_mirrored_pose_score_alike() {
     let [h, w] = mirrored.config.ground_size;
     let view = textured(w as u32, h as u32, 3);
     let tile = textured(64, 64, 4);
-    let signs = mirrored.config.mirror_signs();
     for (heading, dx, dy) in [
         (0.3f32, 0.2f32, -0.1f32),
         (-2.0, -0.4, 0.35),
         (3.0, 0.0, 0.0),
     ] {
         let u = mirrored.config.pose.encode(heading, dx, dy);
-        let mu: [f32; 4] = std::array::from_fn(|i| u[i] * signs[i]);
+        let mu = mirrored.config.mirror_pose(u);
         let s = score(&mirrored, &view, &tile, u);
         let s_mirror = score(
             &mirrored,

@@ -229,11 +229,8 @@ impl Plan {
                 poses.push(at_heading(wrong_heading(e.heading, rng), e.positive_offset));
             }
             if e.mirrored {
-                let signs = c.mirror_signs();
                 for u in &mut poses[first..] {
-                    for (v, s) in u.iter_mut().zip(signs) {
-                        *v *= s;
-                    }
+                    *u = c.mirror_pose(*u);
                 }
             }
             // The turned tile, or the positive itself at the wrong heading.
@@ -377,11 +374,14 @@ mod tests {
         // Example 1's poses, and only its, are the mirror images of the
         // plain plan's; what they are scored against and which count is
         // the same.
-        let signs = model.config.mirror_signs();
         assert_ne!(plain.poses, flipped.poses);
         for (k, (a, b)) in plain.poses.iter().zip(&flipped.poses).enumerate() {
-            let s = if k / plain.n == 1 { signs } else { [1.0; 4] };
-            assert_eq!(*b, std::array::from_fn(|i| a[i] * s[i]), "pose {k}");
+            let want = if k / plain.n == 1 {
+                model.config.mirror_pose(*a)
+            } else {
+                *a
+            };
+            assert_eq!(*b, want, "pose {k}");
         }
         assert_eq!(plain.targets, flipped.targets);
         assert_eq!(plain.valid, flipped.valid);
