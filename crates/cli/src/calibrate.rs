@@ -42,6 +42,12 @@ pub struct CalibrateArgs {
     /// descriptors and the hash, so databases built before must be rebuilt.
     #[arg(long, value_name = "BOOL")]
     mirror: Option<bool>,
+    /// Also describe each view's central part of this side, a fraction in
+    /// (0, 1), its descriptor summed with the whole view's; 0 turns it off
+    /// (default: as the file says; docs/experiments/central-crop.md). As
+    /// --mirror, it changes the hash, but not the tiles' descriptors.
+    #[arg(long, value_name = "FRACTION")]
+    crop: Option<f64>,
     /// Store σ in the model file (its weights unchanged, and its hash too
     /// unless --mirror changes it, so its databases stay valid); without
     /// it, only print.
@@ -70,6 +76,17 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
             );
         }
         model.config.mirror = mirror;
+    }
+    if let Some(crop) = a.crop {
+        let mut config = model.config.clone();
+        config.ground_crop = crop;
+        config
+            .validate()
+            .map_err(|why| anyhow::anyhow!("--crop {crop}: {why}"))?;
+        if crop != model.config.ground_crop {
+            eprintln!("using the model with ground_crop {crop}: its hash changes");
+        }
+        model.config = config;
     }
     let tiling = rewag_eval::tiling_for(&model, a.tile_side, a.tile_stride)?;
     eprintln!(

@@ -10,7 +10,7 @@ use rewag_filter::{
 };
 use rewag_geo::{Enu, LatLon, Odometry};
 use rewag_net::shortcut::FrameScorer;
-use rewag_net::{preprocess, Model};
+use rewag_net::Model;
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
@@ -362,14 +362,7 @@ impl<'a> Localizer<'a> {
 
     /// The frame's scorer: one pass of the ground branch.
     pub fn scorer(&self, image: &RgbImage) -> FrameScorer {
-        let c = &self.model.config;
-        let frame = self.model.ground_frame(preprocess::batch(
-            &[image],
-            c.ground_size,
-            c.normalization,
-            &self.model.device,
-        ));
-        FrameScorer::new(self.model.pose_basis(&frame))
+        FrameScorer::new(self.model.pose_basis(&self.model.view_frame(image)))
     }
 
     /// One frame: predict with its odometry, weigh by its image.

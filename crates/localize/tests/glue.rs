@@ -9,7 +9,7 @@ use rewag_db::{build, BuildOptions, Database};
 use rewag_filter::{FilterConfig, Initialization, MeasurementModel, Particles, SimilarityModel};
 use rewag_geo::{Enu, Odometry, SearchArea, TileGrid};
 use rewag_localize::{output, Buffers, FrameInput, Localizer, LocalizerConfig, TileMeasurement};
-use rewag_net::{preprocess, Model, NetConfig};
+use rewag_net::{Model, NetConfig};
 use rewag_world::{Camera, City, CityConfig, Condition, Style};
 
 fn setup(dir: &std::path::Path) -> (City, Model, Database) {
@@ -101,13 +101,7 @@ fn one_frame(city: &City, model: &Model) -> rewag_net::GroundFrame {
         &Camera::street(Enu::new(10.0, 5.0), 1.0, 90.0, 32, 16),
         Condition::Sunny,
     );
-    let c = &model.config;
-    model.ground_frame(preprocess::batch(
-        &[&img],
-        c.ground_size,
-        c.normalization,
-        &model.device,
-    ))
+    model.view_frame(&img)
 }
 
 /// Every particle inside the database is scored, through the shortcut, as

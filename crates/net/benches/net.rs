@@ -39,8 +39,8 @@ fn shortcut_vs_direct(c: &mut Criterion) {
     let c_ = model.config.backbone.channels();
     // A frame's features and 300 unit tile descriptors, random.
     let frame = rewag_net::GroundFrame {
-        mirrored: None,
-        features: noise([c_, p], &mut rng, &device).clamp_min(0.0),
+        mirrored: Vec::new(),
+        features: vec![noise([c_, p], &mut rng, &device).clamp_min(0.0)],
     };
     let mut tiles: Vec<f32> = (0..300 * dim).map(|_| rng.random_range(0.0..1.0)).collect();
     for t in tiles.chunks_mut(dim) {

@@ -248,6 +248,17 @@ pub struct NetConfig {
     /// without it keep their hash.)
     #[serde(default, skip_serializing_if = "is_false")]
     pub mirror: bool,
+    /// Test-time central crop: 0, off; r in (0, 1): a view is also
+    /// described by its central r × r part (a narrower view of the same
+    /// heading, the FOV of tan(FOV/2)·r), and the two descriptors before
+    /// normalization are summed, so the descriptor keeps its length and
+    /// stays affine in the pose (DESIGN.md §3's shortcut holds). Tiles are
+    /// described as before, so databases do not change. One more backbone
+    /// pass a frame (two when mirrored). How the weights are used, not how
+    /// they are trained. (Left out of the serialized config when 0, so that
+    /// models without it keep their hash.)
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub ground_crop: f64,
 }
 
 fn is_zero(n: &usize) -> bool {
@@ -316,6 +327,7 @@ impl NetConfig {
             tile_sector_deg: 0.0,
             ground_canvas_deg: 0.0,
             mirror: false,
+            ground_crop: 0.0,
         }
     }
 
@@ -332,6 +344,7 @@ impl NetConfig {
             tile_sector_deg: 0.0,
             ground_canvas_deg: 0.0,
             mirror: false,
+            ground_crop: 0.0,
         }
     }
 
@@ -352,6 +365,7 @@ impl NetConfig {
             tile_sector_deg: 0.0,
             ground_canvas_deg: 0.0,
             mirror: false,
+            ground_crop: 0.0,
         }
     }
 
@@ -498,6 +512,17 @@ impl NetConfig {
         if !(c.is_finite() && (0.0..180.0).contains(&c)) {
             return Err(format!(
                 "ground_canvas_deg {c}: 0 (views stretched to ground_size) or a FOV in (0, 180)"
+            ));
+        }
+        let r = self.ground_crop;
+        if !(r.is_finite() && (0.0..1.0).contains(&r)) {
+            return Err(format!(
+                "ground_crop {r}: 0 (off) or the central part's side, a fraction in (0, 1)"
+            ));
+        }
+        if r > 0.0 && c > 0.0 {
+            return Err(format!(
+                "ground_crop {r} with ground_canvas_deg {c}: a canvas's centre is not a narrower view"
             ));
         }
         if self.heads > 256 {

@@ -75,10 +75,13 @@ pub enum ModelError {
 /// One frame's backbone output, computed once and shared by all particles.
 #[derive(Debug, Clone)]
 pub struct GroundFrame {
-    /// F as [C, P].
-    pub features: Tensor<2>,
-    /// The mirror image's F, when the model is mirrored.
-    pub mirrored: Option<Tensor<2>>,
+    /// F as [C, P] of each image of the view: the view, then its central
+    /// crop when the model crops ([`NetConfig::ground_crop`]). Their
+    /// descriptors are summed.
+    pub features: Vec<Tensor<2>>,
+    /// The mirror images' F, in the same order, when the model is mirrored
+    /// (else empty).
+    pub mirrored: Vec<Tensor<2>>,
 }
 
 const CONFIG_KEY: &str = "rewag.config";
@@ -170,56 +173,96 @@ impl Model {
             .forward(f.reshape([b, c, h * w]), poses)
     }
 
-    /// The backbone pass of one ground image [1, 3, H, W] (and of its
-    /// mirror image, in one batch, when the model is mirrored).
-    pub fn ground_frame(&self, image: Tensor<4>) -> GroundFrame {
+    /// The backbone pass of a view's images [B, 3, H, W] (the view, and its
+    /// central crop when the model crops: [`Self::view_frame`] makes them),
+    /// and of their mirror images in the same batch when the model is
+    /// mirrored.
+    pub fn ground_frame(&self, images: Tensor<4>) -> GroundFrame {
+        let n = images.dims()[0];
         let images = if self.config.mirror {
-            Tensor::cat(vec![image.clone(), image.flip([3])], 0)
+            Tensor::cat(vec![images.clone(), images.flip([3])], 0)
         } else {
-            image
+            images
         };
         let f = self.net.ground_backbone.forward(images);
         let [b, c, h, w] = f.dims();
-        let mut each = f.reshape([b, c, h * w]).chunk(b, 0).into_iter();
-        let mut next = || each.next().map(|t| t.reshape([c, h * w]));
-        GroundFrame {
-            features: next().expect("one image"),
-            mirrored: next(),
-        }
+        let mut features: Vec<Tensor<2>> = f
+            .reshape([b, c, h * w])
+            .chunk(b, 0)
+            .into_iter()
+            .map(|t| t.reshape([c, h * w]))
+            .collect();
+        let mirrored = features.split_off(n);
+        GroundFrame { features, mirrored }
     }
 
-    /// The direct evaluation: the full SAFA head once per pose [N, d].
-    /// Mirrored: the head on the mirror image's features at the mirrored
-    /// poses, end to end with the plain one, normalized as one vector.
+    /// The backbone pass of one view of any size: resized to the ground
+    /// input, with its central crop when the model crops (cut from the view
+    /// as given, so a large camera frame keeps its detail).
+    pub fn view_frame(&self, view: &image::RgbImage) -> GroundFrame {
+        let c = &self.config;
+        let crop =
+            (c.ground_crop > 0.0).then(|| crate::preprocess::central_crop(view, c.ground_crop));
+        let mut views = vec![view];
+        views.extend(crop.as_ref());
+        self.ground_frame(crate::preprocess::batch(
+            &views,
+            c.ground_size,
+            c.normalization,
+            &self.device,
+        ))
+    }
+
+    /// The direct evaluation: the full SAFA head once per pose [N, d], the
+    /// descriptors of a view's images summed. Mirrored: the mirror images'
+    /// at the mirrored poses end to end with the plain ones, normalized as
+    /// one vector.
     pub fn ground_at_poses(&self, frame: &GroundFrame, poses: Tensor<2>) -> Tensor<2> {
         let head = &self.net.ground_head;
-        let Some(mirrored) = &frame.mirrored else {
-            return head.forward_shared(frame.features.clone(), poses);
+        let summed = |features: &[Tensor<2>], poses: &Tensor<2>| {
+            features
+                .iter()
+                .map(|f| head.descriptors_shared(f.clone(), poses.clone()))
+                .reduce(|a, b| a + b)
+                .expect("a frame has at least one image")
         };
+        let plain = summed(&frame.features, &poses);
+        if frame.mirrored.is_empty() {
+            return crate::safa::l2_normalize(plain);
+        }
         let d = poses.dims()[1];
         let signs = Tensor::<1>::from_data(
             TensorData::new(self.config.mirror_signs()[..d].to_vec(), [d]),
             &self.device,
         );
-        let flipped = poses.clone() * signs.unsqueeze_dim::<2>(0);
+        let flipped = poses * signs.unsqueeze_dim::<2>(0);
         crate::safa::l2_normalize(Tensor::cat(
-            vec![
-                head.descriptors_shared(frame.features.clone(), poses),
-                head.descriptors_shared(mirrored.clone(), flipped),
-            ],
+            vec![plain, summed(&frame.mirrored, &flipped)],
             1,
         ))
     }
 
-    /// g0 and G of one frame (the shortcut's per-frame basis). Mirrored:
-    /// both halves' end to end, the mirror image's G with its columns
-    /// signed by [`NetConfig::mirror_signs`], so that g(u) stays affine.
+    /// g0 and G of one frame (the shortcut's per-frame basis): the sum of
+    /// its images' (sums of affine maps are affine). Mirrored: both halves'
+    /// end to end, the mirror images' G with its columns signed by
+    /// [`NetConfig::mirror_signs`], so that g(u) stays affine.
     pub fn pose_basis(&self, frame: &GroundFrame) -> PoseBasis {
-        let plain = self.head_basis(&frame.features);
-        let Some(mirrored) = &frame.mirrored else {
-            return plain;
+        let summed = |features: &[Tensor<2>]| {
+            features
+                .iter()
+                .map(|f| self.head_basis(f))
+                .reduce(|mut a, b| {
+                    a.g0.iter_mut().zip(&b.g0).for_each(|(x, y)| *x += y);
+                    a.g.iter_mut().zip(&b.g).for_each(|(x, y)| *x += y);
+                    a
+                })
+                .expect("a frame has at least one image")
         };
-        let other = self.head_basis(mirrored);
+        let plain = summed(&frame.features);
+        if frame.mirrored.is_empty() {
+            return plain;
+        }
+        let other = summed(&frame.mirrored);
         let d = self.config.pose.dim();
         let signs = self.config.mirror_signs();
         let mut g = plain.g;

@@ -172,6 +172,16 @@ pub fn ground_view(view: RgbImage, fov_deg: f64, config: &NetConfig) -> RgbImage
     }
 }
 
+/// The central `fraction` × `fraction` of a view (each side rounded, at
+/// least one pixel): the pinhole view of the same camera with its FOV's
+/// half-tangent times `fraction` ([`crate::NetConfig::ground_crop`]).
+pub fn central_crop(view: &RgbImage, fraction: f64) -> RgbImage {
+    let (w, h) = view.dimensions();
+    let side = |s: u32| ((f64::from(s) * fraction).round() as u32).clamp(1, s);
+    let (cw, ch) = (side(w), side(h));
+    image::imageops::crop_imm(view, (w - cw) / 2, (h - ch) / 2, cw, ch).to_image()
+}
+
 /// `img` at the fractional pixel (x, y), pixel centres at whole numbers.
 fn bilinear(img: &RgbImage, x: f64, y: f64) -> [u8; 3] {
     let (w, h) = (img.width() as i64, img.height() as i64);

@@ -5,18 +5,10 @@
 use burn::tensor::Device;
 use image::{imageops::flip_horizontal, RgbImage};
 use rewag_net::shortcut::FrameScorer;
-use rewag_net::{preprocess, Model, NetConfig};
+use rewag_net::{Model, NetConfig};
 
-/// Random pixels, so that an image and its mirror image differ.
-fn textured(w: u32, h: u32, seed: u64) -> RgbImage {
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    RgbImage::from_fn(w, h, |_, _| {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        image::Rgb([(s >> 8) as u8, (s >> 24) as u8, (s >> 40) as u8])
-    })
-}
+mod common;
+use common::textured;
 
 fn model(mirror: bool) -> Model {
     let mut config = NetConfig::small();
@@ -28,14 +20,7 @@ fn model(mirror: bool) -> Model {
 
 /// The model's similarity of `view` to `tile` at pose u, through the shortcut.
 fn score(model: &Model, view: &RgbImage, tile: &RgbImage, u: [f32; 4]) -> f32 {
-    let c = &model.config;
-    let frame = model.ground_frame(preprocess::batch(
-        &[view],
-        c.ground_size,
-        c.normalization,
-        &model.device,
-    ));
-    let scorer = FrameScorer::new(model.pose_basis(&frame));
+    let scorer = FrameScorer::new(model.pose_basis(&model.view_frame(view)));
     scorer.similarity(&scorer.tile(&model.tile_descriptors(&[tile])), u)
 }
 

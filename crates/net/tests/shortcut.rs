@@ -2,7 +2,7 @@
 
 use burn::tensor::{Device, Tensor};
 mod common;
-use common::noise;
+use common::{noise, to_vec};
 use rewag_net::shortcut::{similarities, FrameScorer, Headings, ParticlePoses, TileCache};
 use rewag_net::{Model, NetConfig, PoseEncoding};
 
@@ -13,33 +13,30 @@ fn uniform(state: &mut u64) -> f32 {
     ((*state >> 40) as f32) / (1u64 << 24) as f32
 }
 
-fn to_vec(t: Tensor<2>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .as_slice::<f32>()
-        .unwrap()
-        .to_vec()
-}
-
 #[test]
 fn shortcut_equals_direct_evaluation_at_10000_poses() {
     let device = Device::flex();
     // Mirrored models too: two frames' bases end to end, the second's pose
-    // mirrored (NetConfig::mirror).
-    for (seed, pose, mirror) in [
-        (1u64, PoseEncoding::Full, false),
-        (2, PoseEncoding::HeadingOnly, false),
-        (3, PoseEncoding::None, false),
-        (4, PoseEncoding::CameraFrame, false),
-        (5, PoseEncoding::Full, true),
-        (2, PoseEncoding::HeadingOnly, true),
-        (7, PoseEncoding::CameraFrame, true),
+    // mirrored (NetConfig::mirror); and models that sum a view's descriptor
+    // with its central crop's (NetConfig::ground_crop), a frame of two
+    // images.
+    for (seed, pose, mirror, crop) in [
+        (1u64, PoseEncoding::Full, false, false),
+        (2, PoseEncoding::HeadingOnly, false, false),
+        (3, PoseEncoding::None, false, false),
+        (4, PoseEncoding::CameraFrame, false, false),
+        (5, PoseEncoding::Full, true, false),
+        (2, PoseEncoding::HeadingOnly, true, false),
+        (7, PoseEncoding::CameraFrame, true, false),
+        (8, PoseEncoding::Full, false, true),
+        (5, PoseEncoding::Full, true, true),
     ] {
         let mut config = NetConfig::small();
         config.sat_size = [64, 64];
         config.ground_size = [64, 32];
         config.pose = pose;
         config.mirror = mirror;
+        config.ground_crop = if crop { 0.8 } else { 0.0 };
         let mut model = Model::new(config, &device, seed).unwrap();
         // Larger pose weights than SAFA's init, so the pose really matters.
         let [_, zin, _] = model.net.ground_head.w1.val().dims();
@@ -59,7 +56,9 @@ fn shortcut_equals_direct_evaluation_at_10000_poses() {
                 .collect();
         let dim = model.config.descriptor_dim();
         assert_eq!(tiles.len(), 12 * dim);
-        let frame = model.ground_frame(noise([1, 3, 64, 32], 814, &device));
+        let images = if crop { 2 } else { 1 };
+        let frame = model.ground_frame(noise([images, 3, 64, 32], 814, &device));
+        assert_eq!(frame.features.len(), images);
         let scorer = FrameScorer::new(model.pose_basis(&frame));
 
         let n = 10_000;
@@ -113,7 +112,11 @@ fn shortcut_equals_direct_evaluation_at_10000_poses() {
                 Headings::Shared(_) => "shared heading",
                 Headings::PerParticle(_) => "per-particle headings",
             };
-            let which = format!("{which}{}", if mirror { ", mirrored" } else { "" });
+            let which = format!(
+                "{which}{}{}",
+                if mirror { ", mirrored" } else { "" },
+                if crop { ", cropped" } else { "" }
+            );
             eprintln!(
                 "{pose:?}, {which}: max |shortcut − direct| = {worst:e}, similarities in {spread:?}"
             );

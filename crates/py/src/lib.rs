@@ -205,14 +205,7 @@ impl Model {
 /// One frame's backbone pass and the affine form g0 + G·u of its
 /// descriptor.
 fn pose_basis(m: &rewag_net::Model, image: &image::RgbImage) -> rewag_net::shortcut::PoseBasis {
-    let c = &m.config;
-    let frame = m.ground_frame(rewag_net::preprocess::batch(
-        &[image],
-        c.ground_size,
-        c.normalization,
-        &m.device,
-    ));
-    m.pose_basis(&frame)
+    m.pose_basis(&m.view_frame(image))
 }
 
 /// A tile database built by `rewag build-db` or `rewag.build_db`.

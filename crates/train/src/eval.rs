@@ -18,7 +18,7 @@ use image::RgbImage;
 use rand::Rng;
 use rewag_geo::{Enu, TileGrid, TileId, TileLocation};
 use rewag_net::shortcut::FrameScorer;
-use rewag_net::{preprocess, Model};
+use rewag_net::Model;
 use rewag_world::{Camera, City, Condition};
 use serde::{Deserialize, Serialize};
 
@@ -190,13 +190,7 @@ pub fn score_query(
         let r = t * turns + turn.bin;
         &tiles[r * dim..(r + 1) * dim]
     };
-    let frame = model.ground_frame(preprocess::batch(
-        &[img],
-        c.ground_size,
-        c.normalization,
-        &model.device,
-    ));
-    let scorer = FrameScorer::new(model.pose_basis(&frame));
+    let scorer = FrameScorer::new(model.pose_basis(&model.view_frame(img)));
     let mut spans = 0.0f64;
     let scores: Vec<f32> = (0..n)
         .map(|t| {

@@ -260,7 +260,6 @@ mod tests {
     /// scored through the localizer's shortcut.
     #[test]
     fn mining_in_the_examples_turn_takes_the_best_turned_tile() {
-        use rewag_net::preprocess;
         use rewag_net::shortcut::FrameScorer;
         let cfg = TrainConfig {
             mining_turns: true,
@@ -294,9 +293,7 @@ mod tests {
             let (bin, u) = c.encode_pose(ex.heading, dx, dy);
             let up = ex.up.expect("binned");
             assert!((up - c.turn_ups()[bin]).abs() < 1e-12);
-            let image =
-                preprocess::batch(&[&ex.ground], c.ground_size, c.normalization, &model.device);
-            let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image)));
+            let scorer = FrameScorer::new(model.pose_basis(&model.view_frame(&ex.ground)));
             let candidates: Vec<usize> = (0..pool.tiles.len())
                 .filter(|&j| {
                     let (pc, centre, _) = &pool.tiles[j];

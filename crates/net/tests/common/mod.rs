@@ -1,4 +1,5 @@
-//! Helpers shared by the integration tests.
+//! Helpers shared by the integration tests (each test uses some of them).
+#![allow(dead_code)]
 
 use burn::tensor::{Device, Tensor};
 
@@ -15,4 +16,24 @@ pub fn noise<const D: usize>(shape: [usize; D], seed: u64, device: &Device) -> T
         })
         .collect();
     Tensor::from_data(burn::tensor::TensorData::new(v, shape), device)
+}
+
+/// Random pixels, so that an image, its mirror image and its centre differ.
+pub fn textured(w: u32, h: u32, seed: u64) -> image::RgbImage {
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    image::RgbImage::from_fn(w, h, |_, _| {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        image::Rgb([(s >> 8) as u8, (s >> 24) as u8, (s >> 40) as u8])
+    })
+}
+
+/// A tensor's values, row-major.
+pub fn to_vec(t: Tensor<2>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .as_slice::<f32>()
+        .unwrap()
+        .to_vec()
 }
