@@ -45,11 +45,19 @@ pub struct CalibrateArgs {
     /// Also describe each view's central part of this side, a fraction in
     /// (0, 1), its descriptor summed with the whole view's; 0 turns it off
     /// (default: as the file says; docs/experiments/central-crop.md). As
-    /// --mirror, it changes the hash, but not the tiles' descriptors.
+    /// --mirror, it changes the hash (rebuild the databases), though not the
+    /// tiles' descriptors.
     #[arg(long, value_name = "FRACTION")]
     crop: Option<f64>,
+    /// Score each pose against the two turns of its tile either side of its
+    /// heading, interpolated over heading (true / false; default: as the
+    /// file says; docs/experiments/turn-blend.md). As --mirror, it changes
+    /// the hash (rebuild the databases), though not the descriptors.
+    #[arg(long, value_name = "BOOL")]
+    blend_turns: Option<bool>,
     /// Store σ in the model file (its weights unchanged, and its hash too
-    /// unless --mirror changes it, so its databases stay valid); without
+    /// unless --mirror, --crop or --blend-turns changes it, so its
+    /// databases stay valid); without
     /// it, only print.
     #[arg(long)]
     write: bool,
@@ -63,31 +71,28 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
     );
     ensure!(a.views > 0, "--views must be at least 1");
     let mut model = load_model(&a.model)?;
-    if let Some(mirror) = a.mirror {
-        if mirror != model.config.mirror {
-            eprintln!(
-                "using the model {}mirrored: its descriptors and hash change{}",
-                if mirror { "" } else { "un" },
-                if a.write {
-                    "; rebuild its databases"
-                } else {
-                    ""
-                }
-            );
-        }
-        model.config.mirror = mirror;
+    // How the weights are used: each option as asked, else as the file says.
+    let mut config = model.config.clone();
+    config.mirror = a.mirror.unwrap_or(config.mirror);
+    config.ground_crop = a.crop.unwrap_or(config.ground_crop);
+    config.turn_blend = a.blend_turns.unwrap_or(config.turn_blend);
+    config
+        .validate()
+        .map_err(|why| anyhow::anyhow!("{} as asked: {why}", a.model.display()))?;
+    if config != model.config {
+        eprintln!(
+            "using the model mirrored {}, central crop {}, turns blended {}: its hash changes{}",
+            config.mirror,
+            config.ground_crop,
+            config.turn_blend,
+            if a.write {
+                "; rebuild its databases"
+            } else {
+                ""
+            }
+        );
     }
-    if let Some(crop) = a.crop {
-        let mut config = model.config.clone();
-        config.ground_crop = crop;
-        config
-            .validate()
-            .map_err(|why| anyhow::anyhow!("--crop {crop}: {why}"))?;
-        if crop != model.config.ground_crop {
-            eprintln!("using the model with ground_crop {crop}: its hash changes");
-        }
-        model.config = config;
-    }
+    model.config = config;
     let tiling = rewag_eval::tiling_for(&model, a.tile_side, a.tile_stride)?;
     eprintln!(
         "measuring on {} views of the validation city (organic, seed 202), {}° FOV, {:?}, tiles of {} m every {} m …",
@@ -114,12 +119,21 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         model
             .save(&a.model)
             .with_context(|| format!("writing σ into {}", a.model.display()))?;
+        let c = &model.config;
+        let used: Vec<&str> = [
+            (c.mirror, "mirrored"),
+            (c.ground_crop > 0.0, "central crop"),
+            (c.turn_blend, "turns blended"),
+        ]
+        .into_iter()
+        .filter_map(|(on, what)| on.then_some(what))
+        .collect();
         println!(
             "wrote σ = {stored}{} into {}",
-            if model.config.mirror {
-                " (mirrored)"
+            if used.is_empty() {
+                String::new()
             } else {
-                ""
+                format!(" ({})", used.join(", "))
             },
             a.model.display()
         );

@@ -19,6 +19,9 @@
 //!
 //! `reference/copy-particles` copies the particle state once: the memory
 //! floor the README's ratios are taken against.
+//!
+//! The model is used as its file says: mirrored, and with its turns
+//! blended (`NetConfig::turn_blend`) when it asks for them.
 
 use burn::tensor::Device;
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -111,6 +114,7 @@ fn bench_frame(c: &mut Criterion) {
                     SimilarityModel::Gaussian { sigma: 0.1 },
                     &mut buffers,
                 );
+                m.blend_turns = model.config.turn_blend;
                 m.log_likelihoods(&particles, &mut out);
                 black_box(&out);
             })
@@ -136,6 +140,7 @@ fn bench_frame(c: &mut Criterion) {
                     SimilarityModel::Gaussian { sigma: 0.1 },
                     &mut buffers,
                 );
+                m.blend_turns = model.config.turn_blend;
                 m.log_likelihoods(&own, &mut out);
                 black_box(&out);
             })

@@ -399,6 +399,7 @@ impl<'a> Localizer<'a> {
         let mut measurement =
             TileMeasurement::new(self.db, &scorer, shared, self.similarity, &mut self.buffers);
         measurement.compass = compass;
+        measurement.blend_turns = self.model.config.turn_blend;
         let report = self.filter.update(&mut measurement);
         let shortcut = measurement.shortcut;
         let estimate = self.filter.estimate();

@@ -4,8 +4,9 @@
 use rayon::prelude::*;
 use rewag_db::Database;
 use rewag_filter::{MeasurementModel, Particles, SimilarityLikelihood, SimilarityModel};
+use rewag_geo::TileGrid;
 use rewag_net::shortcut::{similarities, FrameScorer, Headings, ParticlePoses, TileCache};
-use rewag_net::turn::tile_pose;
+use rewag_net::turn::bracketing_poses;
 use std::time::{Duration, Instant};
 
 /// One frame's measurement: the frame's scorer, the camera heading (shared
@@ -19,6 +20,9 @@ pub struct TileMeasurement<'a> {
     /// A compass reading believed only so far, (heading, σ) in radians: a
     /// von Mises term on each particle's own heading.
     pub compass: Option<(f64, f64)>,
+    /// Score each particle in the two turns either side of its heading,
+    /// weighed (`NetConfig::turn_blend`); without heading bins, ignored.
+    pub blend_turns: bool,
     pub model: SimilarityModel,
     pub buffers: &'a mut Buffers,
     /// Time spent here (tile lookup and shortcut), for the latency split.
@@ -38,6 +42,7 @@ impl<'a> TileMeasurement<'a> {
             scorer,
             heading,
             compass: None,
+            blend_turns: false,
             model,
             buffers,
             shortcut: Duration::ZERO,
@@ -49,12 +54,72 @@ impl<'a> TileMeasurement<'a> {
 /// buffers and the shortcut's tile-coefficient memo.
 #[derive(Debug, Default, Clone)]
 pub struct Buffers {
-    pub tiles: Vec<Option<u32>>,
-    pub offsets: Vec<[f32; 2]>,
+    /// Each particle in the turn nearest its heading, then (when turns are
+    /// blended) in the next turn on its heading's side.
+    pub turns: [TurnPoses; 2],
+    /// Each particle's score: the nearest turn's, or the turns' weighed sum.
     pub similarities: Vec<f32>,
-    /// Per-particle headings as the shortcut takes them.
-    pub headings: Vec<f32>,
     pub cache: TileCache,
+}
+
+/// The particles as one of the turns they are scored in sees them
+/// (`rewag_net::turn::bracketing_poses`).
+#[derive(Debug, Default, Clone)]
+pub struct TurnPoses {
+    /// The row of each particle's tile in this turn; `None` outside.
+    pub tiles: Vec<Option<u32>>,
+    /// Its offset in the turn's axes.
+    pub offsets: Vec<[f32; 2]>,
+    /// Its heading left over in the turn, as the shortcut takes it.
+    pub headings: Vec<f32>,
+    /// The turn's weight.
+    pub weights: Vec<f32>,
+    pub similarities: Vec<f32>,
+}
+
+impl TurnPoses {
+    /// Turn `which` (0: the nearest, 1: the next) of every particle.
+    fn fill(
+        &mut self,
+        grid: &TileGrid,
+        turns: usize,
+        particles: &Particles,
+        heading: Option<f64>,
+        which: usize,
+    ) {
+        let n = particles.len();
+        let bins = if turns > 1 { turns } else { 0 };
+        let own = particles.heading.as_deref();
+        assert!(
+            heading.is_some() || own.is_some(),
+            "no shared heading and no particle headings"
+        );
+        self.tiles.resize(n, None);
+        self.offsets.resize(n, [0.0; 2]);
+        self.headings.resize(n, 0.0);
+        self.weights.resize(n, 0.0);
+        self.similarities.resize(n, 0.0);
+        self.tiles
+            .par_iter_mut()
+            .zip(self.offsets.par_iter_mut())
+            .zip(self.headings.par_iter_mut())
+            .zip(self.weights.par_iter_mut())
+            .enumerate()
+            .for_each(
+                |(i, (((t, o), h), w))| match grid.locate(particles.position(i)) {
+                    Some(loc) => {
+                        let psi = heading.unwrap_or_else(|| own.expect("checked")[i]);
+                        let (pose, weight) =
+                            bracketing_poses(bins, psi, loc.offset.dx, loc.offset.dy)[which];
+                        *t = grid.index(loc.tile).map(|k| (k * turns + pose.bin) as u32);
+                        *o = [pose.dx, pose.dy];
+                        *h = pose.heading;
+                        *w = weight;
+                    }
+                    None => *t = None,
+                },
+            );
+    }
 }
 
 impl MeasurementModel for TileMeasurement<'_> {
@@ -62,63 +127,58 @@ impl MeasurementModel for TileMeasurement<'_> {
         let start = Instant::now();
         let n = particles.len();
         let b = &mut *self.buffers;
-        b.tiles.resize(n, None);
-        b.offsets.resize(n, [0.0; 2]);
-        b.similarities.resize(n, 0.0);
         let grid = self.db.grid();
         // With heading bins each tile has one descriptor per turn: a
         // particle is scored against the turn nearest its heading, told the
-        // rest of its heading and its offset in that turn's axes.
+        // rest of its heading and its offset in that turn's axes; blending,
+        // against the next turn too, and the two scores weighed.
         let turns = self.db.meta().turns;
-        let bins = if turns > 1 { turns } else { 0 };
-        let shared = self.heading;
-        let own = particles.heading.as_deref();
-        if shared.is_none() && own.is_none() {
-            panic!("no shared heading and no particle headings");
-        }
-        b.headings.resize(n, 0.0);
-        b.tiles
-            .par_iter_mut()
-            .zip(b.offsets.par_iter_mut())
-            .zip(b.headings.par_iter_mut())
-            .enumerate()
-            .for_each(
-                |(i, ((t, o), h))| match grid.locate(particles.position(i)) {
-                    Some(loc) => {
-                        let psi = shared.unwrap_or_else(|| own.expect("checked")[i]);
-                        let pose = tile_pose(bins, psi, loc.offset.dx, loc.offset.dy);
-                        *t = grid.index(loc.tile).map(|k| (k * turns + pose.bin) as u32);
-                        *o = [pose.dx, pose.dy];
-                        *h = pose.heading;
-                    }
-                    None => *t = None,
-                },
-            );
+        let scored = if self.blend_turns && turns > 1 { 2 } else { 1 };
         let db = self.db;
         let tiles = move |r: u32| db.row(r as usize);
-        let headings = match shared {
-            // One heading, one turn and one leftover for every particle.
-            Some(psi) => Headings::Shared(tile_pose(bins, psi, 0.0, 0.0).heading),
-            None => Headings::PerParticle(&b.headings),
-        };
-        similarities(
-            self.scorer,
-            &tiles,
-            &ParticlePoses {
-                tiles: &b.tiles,
-                offsets: &b.offsets,
-                headings,
-            },
-            &mut b.cache,
-            &mut b.similarities,
-        );
+        for which in 0..scored {
+            let poses = &mut b.turns[which];
+            poses.fill(grid, turns, particles, self.heading, which);
+            let headings = match self.heading {
+                // One heading, one turn and one leftover for every particle.
+                Some(psi) => {
+                    let bins = if turns > 1 { turns } else { 0 };
+                    Headings::Shared(bracketing_poses(bins, psi, 0.0, 0.0)[which].0.heading)
+                }
+                None => Headings::PerParticle(&poses.headings),
+            };
+            similarities(
+                self.scorer,
+                &tiles,
+                &ParticlePoses {
+                    tiles: &poses.tiles,
+                    offsets: &poses.offsets,
+                    headings,
+                },
+                &mut b.cache,
+                &mut poses.similarities,
+            );
+        }
+        b.similarities.resize(n, 0.0);
+        let [near, next] = &b.turns;
+        if scored == 1 {
+            b.similarities.copy_from_slice(&near.similarities);
+        } else {
+            b.similarities
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(i, s)| {
+                    *s = near.weights[i] * near.similarities[i]
+                        + next.weights[i] * next.similarities[i];
+                });
+        }
         // A particle in a tile without imagery: its similarity (to blank
         // pixels) means nothing, so it takes no part in the frame's best
         // score and gets the likelihood of no information (below).
         let blank = !db.meta().blank.is_empty();
         let no_imagery = |t: &Option<u32>| t.is_some_and(|k| !db.has_imagery(k as usize / turns));
         if blank {
-            for (s, t) in b.similarities.iter_mut().zip(&b.tiles) {
+            for (s, t) in b.similarities.iter_mut().zip(&b.turns[0].tiles) {
                 if no_imagery(t) {
                     *s = f32::NAN;
                 }
@@ -129,11 +189,11 @@ impl MeasurementModel for TileMeasurement<'_> {
         if blank {
             let flat = no_information(
                 out.iter()
-                    .zip(&b.tiles)
+                    .zip(&b.turns[0].tiles)
                     .filter(|(_, t)| t.is_some() && !no_imagery(t))
                     .map(|(l, _)| *l),
             );
-            for (l, t) in out.iter_mut().zip(&b.tiles) {
+            for (l, t) in out.iter_mut().zip(&b.turns[0].tiles) {
                 if no_imagery(t) {
                     *l = flat;
                 }

@@ -71,6 +71,17 @@ fn with_heading_bins_particles_are_scored_in_the_nearest_turn() {
     scored_at_tile_and_offset(&city, &model, &db, 0.5, true);
 }
 
+/// Blending turns (`NetConfig::turn_blend`), each particle's score is the
+/// weighed sum of its scores in the two turns either side of its heading.
+#[test]
+fn blending_turns_particles_are_scored_in_the_two_turns_about_their_heading() {
+    let dir = tempfile::tempdir().unwrap();
+    let (city, mut model, db) = setup_with(dir.path(), 60.0, 8);
+    model.config.turn_blend = true;
+    scored_at_tile_and_offset(&city, &model, &db, 0.5, false);
+    scored_at_tile_and_offset(&city, &model, &db, 0.5, true);
+}
+
 #[test]
 fn with_overlapping_tiles_particles_are_scored_at_the_nearest_centre() {
     let dir = tempfile::tempdir().unwrap();
@@ -140,9 +151,12 @@ fn scored_at_tile_and_offset(
         SimilarityModel::Gaussian { sigma: 0.1 },
         &mut buffers,
     );
+    m.blend_turns = c.turn_blend;
     let mut out = vec![0.0; positions.len()];
     m.log_likelihoods(&particles, &mut out);
     let grid = db.grid();
+    // How far blending moves a score from the nearest turn's.
+    let mut blend_moved = 0.0f32;
     for (i, p) in positions.iter().enumerate() {
         let got = buffers.similarities[i];
         match grid.locate(*p) {
@@ -156,13 +170,29 @@ fn scored_at_tile_and_offset(
                     "particle {i}: {loc:?}"
                 );
                 let psi = if own_headings { headings[i] } else { heading };
-                let (turn, u) = c.encode_pose(psi, loc.offset.dx, loc.offset.dy);
-                let g = model.ground_at_poses(&frame, model.pose_tensor(&[u]));
-                let g = g.into_data();
-                let g = g.as_slice::<f32>().unwrap();
                 let index = grid.index(loc.tile).unwrap();
-                let s = db.row(index * db.meta().turns + turn).unwrap();
-                let want: f32 = g.iter().zip(s).map(|(a, b)| a * b).sum();
+                // The network's score in one turn of the tile.
+                let in_turn = |pose: rewag_net::turn::TilePose| {
+                    let u = c.pose.encode(pose.heading, pose.dx, pose.dy);
+                    let g = model.ground_at_poses(&frame, model.pose_tensor(&[u]));
+                    let g = g.into_data();
+                    let s = db.row(index * db.meta().turns + pose.bin).unwrap();
+                    let g = g.as_slice::<f32>().unwrap();
+                    g.iter().zip(s).map(|(a, b)| a * b).sum::<f32>()
+                };
+                let [(near, w_near), (next, w_next)] = rewag_net::turn::bracketing_poses(
+                    c.heading_bins,
+                    psi,
+                    loc.offset.dx,
+                    loc.offset.dy,
+                );
+                let want = if c.turn_blend {
+                    let blended = w_near * in_turn(near) + w_next * in_turn(next);
+                    blend_moved = blend_moved.max((blended - in_turn(near)).abs());
+                    blended
+                } else {
+                    in_turn(near)
+                };
                 assert!(
                     (got - want).abs() < 1e-4,
                     "particle {i}: shortcut {got}, network {want}"
@@ -171,6 +201,11 @@ fn scored_at_tile_and_offset(
         }
     }
     assert!(buffers.similarities[4].is_nan() && buffers.similarities[5].is_nan());
+    // Blending must be what the comparison above saw, not the nearest turn alone.
+    assert!(
+        !c.turn_blend || blend_moved > 1e-3,
+        "blending moved no score from the nearest turn's: {blend_moved}"
+    );
 }
 
 #[test]

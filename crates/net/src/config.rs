@@ -253,12 +253,25 @@ pub struct NetConfig {
     /// heading, the FOV of tan(FOV/2)·r), and the two descriptors before
     /// normalization are summed, so the descriptor keeps its length and
     /// stays affine in the pose (DESIGN.md §3's shortcut holds). Tiles are
-    /// described as before, so databases do not change. One more backbone
-    /// pass a frame (two when mirrored). How the weights are used, not how
-    /// they are trained. (Left out of the serialized config when 0, so that
-    /// models without it keep their hash.)
+    /// described as before, though the hash changes, so a database must be
+    /// built again. One more backbone pass a frame (two when mirrored).
+    /// How the weights are used, not how they are trained; measured not to
+    /// pay (docs/experiments/central-crop.md). (Left out of the serialized
+    /// config when 0, so that models without it keep their hash.)
     #[serde(default, skip_serializing_if = "is_zero_f64")]
     pub ground_crop: f64,
+    /// Turn blending: a pose is scored against the two turns of its tile
+    /// either side of its heading, and its score is their linear
+    /// interpolation over heading ([`crate::turn::bracketing_poses`]), so
+    /// that it changes continuously as the heading crosses a bin's edge
+    /// (docs/experiments/turn-blend.md). Needs heading bins. Twice the
+    /// shortcut's work per particle; the descriptors, the backbone passes
+    /// and the tiles stay as they are (the hash changes, so a database
+    /// must be built again). How the weights are used, not how they are
+    /// trained. (Left out of the serialized config when off, so that models
+    /// without it keep their hash.)
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub turn_blend: bool,
 }
 
 fn is_zero(n: &usize) -> bool {
@@ -328,6 +341,7 @@ impl NetConfig {
             ground_canvas_deg: 0.0,
             mirror: false,
             ground_crop: 0.0,
+            turn_blend: false,
         }
     }
 
@@ -345,6 +359,7 @@ impl NetConfig {
             ground_canvas_deg: 0.0,
             mirror: false,
             ground_crop: 0.0,
+            turn_blend: false,
         }
     }
 
@@ -366,6 +381,7 @@ impl NetConfig {
             ground_canvas_deg: 0.0,
             mirror: false,
             ground_crop: 0.0,
+            turn_blend: false,
         }
     }
 
@@ -391,6 +407,30 @@ impl NetConfig {
         let (p, h, k) = (positions, positions / 2, self.heads);
         let c = self.backbone.channels();
         2.0 * (k * ((p + pose_dim) * h + h * p + p * c)) as f64
+    }
+
+    /// The architecture as it is trained: without the options that only say
+    /// how trained weights are used ([`Self::mirror`], [`Self::ground_crop`],
+    /// [`Self::turn_blend`]). Training, mining and validation see this
+    /// model; the file it is saved to says the rest ([`Self::used_as`]).
+    pub fn as_trained(&self) -> Self {
+        Self {
+            mirror: false,
+            ground_crop: 0.0,
+            turn_blend: false,
+            ..self.clone()
+        }
+    }
+
+    /// This architecture, used as `usage` says: its mirror, central crop
+    /// and turn blending.
+    pub fn used_as(&self, usage: &Self) -> Self {
+        Self {
+            mirror: usage.mirror,
+            ground_crop: usage.ground_crop,
+            turn_blend: usage.turn_blend,
+            ..self.clone()
+        }
     }
 
     /// Descriptor length: K·C, twice that when mirrored ([`Self::mirror`]).
@@ -525,6 +565,12 @@ impl NetConfig {
                 "ground_crop {r} with ground_canvas_deg {c}: a canvas's centre is not a narrower view"
             ));
         }
+        if self.turn_blend && self.heading_bins < 2 {
+            return Err(format!(
+                "turn_blend with {} heading bins: it blends two turns of a tile, so it needs at least 2",
+                self.heading_bins
+            ));
+        }
         if self.heads > 256 {
             return Err(format!("{} heads: at most 256", self.heads));
         }
@@ -629,6 +675,24 @@ mod bin_tests {
         assert!(serde_json::to_string(&binned)
             .unwrap()
             .contains("tile_sector_deg"));
+    }
+
+    #[test]
+    fn training_sees_the_architecture_without_how_it_is_used() {
+        let used = NetConfig {
+            heading_bins: 16,
+            mirror: true,
+            ground_crop: 0.8,
+            turn_blend: true,
+            ..NetConfig::small()
+        };
+        let trained = used.as_trained();
+        assert!(!trained.mirror && trained.ground_crop == 0.0 && !trained.turn_blend);
+        assert_eq!(trained.heading_bins, 16);
+        assert_eq!(trained.used_as(&used), used);
+        // A plain model is trained as it is used.
+        let plain = NetConfig::small();
+        assert_eq!(plain.as_trained(), plain);
     }
 
     #[test]

@@ -54,6 +54,33 @@ pub fn tile_pose(bins: usize, heading: f64, dx: f64, dy: f64) -> TilePose {
     }
 }
 
+/// A pose as the two turns either side of its heading see it, each with
+/// its weight in a linear interpolation over heading
+/// ([`crate::NetConfig::turn_blend`]). The nearest turn ([`tile_pose`])
+/// weighs 1 − w. The next turn on the heading's side weighs w = |ψ − the
+/// nearest up| / the bin width, which is at most ½. A pose's score then
+/// changes continuously as its heading crosses the edge of a bin. North-up
+/// tiles: the pose as given, twice, weighing 1 and 0.
+pub fn bracketing_poses(bins: usize, heading: f64, dx: f64, dy: f64) -> [(TilePose, f32); 2] {
+    let near = tile_pose(bins, heading, dx, dy);
+    if bins == 0 {
+        return [(near, 1.0), (near, 0.0)];
+    }
+    let width = std::f64::consts::TAU / bins as f64;
+    let bin = (near.bin + if near.heading >= 0.0 { 1 } else { bins - 1 }) % bins;
+    let up = bin_up(bin, bins);
+    let (h, x, y) = in_turn(up, heading, dx, dy);
+    let w = (f64::from(near.heading).abs() / width).min(0.5) as f32;
+    let next = TilePose {
+        bin,
+        up,
+        heading: h,
+        dx: x,
+        dy: y,
+    };
+    [(near, 1.0 - w), (next, w)]
+}
+
 /// A pose as a turned tile sees it ([`tile_pose`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TilePose {
@@ -70,7 +97,7 @@ pub struct TilePose {
 
 #[cfg(test)]
 mod tests {
-    use super::{heading_bin, tile_pose};
+    use super::{bracketing_poses, heading_bin, tile_pose};
     use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
     #[test]
@@ -106,5 +133,41 @@ mod tests {
             (plain.bin, plain.heading, plain.dx, plain.dy),
             (0, 2.0, 0.1, -0.2)
         );
+    }
+
+    #[test]
+    fn a_blended_pose_weighs_the_two_turns_either_side_of_its_heading() {
+        let width = TAU / 16.0;
+        // A quarter of a bin past bin 3: bin 3 weighs ¾, bin 4 ¼.
+        let psi = 3.25 * width;
+        let [(a, wa), (b, wb)] = bracketing_poses(16, psi, 0.1, 0.2);
+        assert_eq!((a.bin, b.bin), (3, 4));
+        assert!((wa - 0.75).abs() < 1e-6 && (wb - 0.25).abs() < 1e-6);
+        // Each turn told the heading left over in its own axes, and the
+        // offset too, as tile_pose would tell it.
+        assert!((f64::from(b.heading) + 0.75 * width).abs() < 1e-6, "{b:?}");
+        let direct = tile_pose(16, psi + 0.5 * width, 0.1, 0.2);
+        assert_eq!(direct.bin, 4);
+        assert!((b.dx - direct.dx).abs() < 1e-6 && (b.dy - direct.dy).abs() < 1e-6);
+        // Short of bin 0 the next turn is bin 15, across north.
+        let [(a, _), (b, w)] = bracketing_poses(16, -0.1 * width, 0.0, 0.0);
+        assert_eq!((a.bin, b.bin), (0, 15));
+        assert!((w - 0.1).abs() < 1e-6);
+        // Continuous across a bin's edge: just either side of it, the two
+        // turns weigh a half each.
+        for edge in [3.5 * width - 1e-9, 3.5 * width + 1e-9] {
+            let [(a, wa), (b, wb)] = bracketing_poses(16, edge, 0.0, 0.0);
+            let mut bins = [a.bin, b.bin];
+            bins.sort_unstable();
+            assert_eq!(bins, [3, 4]);
+            assert!((wa - 0.5).abs() < 1e-6 && (wb - 0.5).abs() < 1e-6);
+        }
+        // On a bin's up, the nearest turn alone.
+        let [(a, wa), (_, wb)] = bracketing_poses(16, 5.0 * width, 0.0, 0.0);
+        assert_eq!(a.bin, 5);
+        assert!((wa - 1.0).abs() < 1e-6 && wb.abs() < 1e-6);
+        // North-up tiles: one pose, weighing all.
+        let [(a, wa), (b, wb)] = bracketing_poses(0, 2.0, 0.1, -0.2);
+        assert_eq!((a, wa, wb), (b, 1.0, 0.0));
     }
 }

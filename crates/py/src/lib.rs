@@ -155,7 +155,9 @@ impl Model {
     /// of `tile_descriptors` or `Database.descriptors`) — through the exact
     /// shortcut the filter scores particles with (`DESIGN.md` §3). For a
     /// model with heading bins the descriptor is of the tile's turn nearest
-    /// the heading, and the pose is taken in that turn's axes.
+    /// the heading, and the pose is taken in that turn's axes. This is one
+    /// turn's score: a model that blends turns (`turn_blend`) has the
+    /// filter weigh it with the next turn's.
     fn similarity(
         &self,
         py: Python<'_>,

@@ -17,7 +17,8 @@ use crate::pairs::{on_road, road_position};
 use image::RgbImage;
 use rand::Rng;
 use rewag_geo::{Enu, TileGrid, TileId, TileLocation};
-use rewag_net::shortcut::FrameScorer;
+use rewag_net::shortcut::{FrameScorer, TileCoefficients};
+use rewag_net::turn::bracketing_poses;
 use rewag_net::Model;
 use rewag_world::{Camera, City, Condition};
 use serde::{Deserialize, Serialize};
@@ -169,8 +170,9 @@ pub struct QueryScores {
 
 /// Scores the view `img` (taken at `heading` in `truth`) against the unit
 /// descriptors `tiles` [tiles × turns × D] of `grid` ([`tile_descriptors`]),
-/// each tile in the turn nearest the heading and at the best of the in-tile
-/// `offsets` (one axis, as fractions of the tile side).
+/// each tile in the turn nearest the heading (and the next, weighed, when
+/// the model blends turns: `NetConfig::turn_blend`) and at the best of the
+/// in-tile `offsets` (one axis, as fractions of the tile side).
 pub fn score_query(
     model: &Model,
     grid: &TileGrid,
@@ -184,24 +186,41 @@ pub fn score_query(
     let dim = c.descriptor_dim();
     let turns = c.turns();
     let n = tiles.len() / (dim * turns).max(1);
-    let turn = c.tile_pose(heading, 0.0, 0.0);
-    let up = (c.heading_bins > 0).then_some(turn.up);
-    let row = |t: usize| {
-        let r = t * turns + turn.bin;
-        &tiles[r * dim..(r + 1) * dim]
-    };
+    // The turns a pose at this heading is scored in, and their weights;
+    // the turn depends on the heading alone, not on the offset.
+    let scored: Vec<(usize, Option<f64>, f32)> =
+        bracketing_poses(c.heading_bins, heading, 0.0, 0.0)
+            .into_iter()
+            .take(if c.turn_blend { 2 } else { 1 })
+            .map(|(turn, w)| {
+                let up = (c.heading_bins > 0).then_some(turn.up);
+                (turn.bin, up, if c.turn_blend { w } else { 1.0 })
+            })
+            .collect();
     let scorer = FrameScorer::new(model.pose_basis(&model.view_frame(img)));
+    let coefficients = |t: usize| -> Vec<TileCoefficients> {
+        scored
+            .iter()
+            .map(|&(bin, _, _)| {
+                let r = t * turns + bin;
+                scorer.tile(&tiles[r * dim..(r + 1) * dim])
+            })
+            .collect()
+    };
+    let score = |coef: &[TileCoefficients], dx: f64, dy: f64| -> f32 {
+        coef.iter()
+            .zip(&scored)
+            .map(|(k, &(_, up, w))| w * scorer.similarity(k, c.encode_in(up, heading, dx, dy)))
+            .sum()
+    };
     let mut spans = 0.0f64;
     let scores: Vec<f32> = (0..n)
         .map(|t| {
-            let coef = scorer.tile(row(t));
+            let coef = coefficients(t);
             let (worst, best) = offsets
                 .iter()
                 .flat_map(|&dx| offsets.iter().map(move |&dy| (dx, dy)))
-                .map(|(dx, dy)| {
-                    let u = c.encode_in(up, heading, f64::from(dx), f64::from(dy));
-                    scorer.similarity(&coef, u)
-                })
+                .map(|(dx, dy)| score(&coef, f64::from(dx), f64::from(dy)))
                 .fold((f32::MAX, f32::MIN), |(w, b), s| (w.min(s), b.max(s)));
             spans += f64::from(best - worst);
             best
@@ -210,10 +229,7 @@ pub fn score_query(
     let ti = grid
         .index(truth.tile)
         .expect("the true tile is in the grid");
-    let at_truth = scorer.similarity(
-        &scorer.tile(row(ti)),
-        c.encode_in(up, heading, truth.offset.dx, truth.offset.dy),
-    );
+    let at_truth = score(&coefficients(ti), truth.offset.dx, truth.offset.dy);
     QueryScores {
         scores,
         at_truth,

@@ -116,18 +116,16 @@ pub fn optimizer() -> ModuleOptimizer {
     AdamConfig::new().init()
 }
 
-/// The model on the plain CPU device, for inference and saving without
-/// the autodiff tape (its tensors unwrapped: a clone of the training
-/// model's would record every operation for a backward pass never taken).
-/// The weights of `path` to start from, of the architecture `net` (plain):
-/// a mirrored file holds the same weights as a plain one.
+/// The weights of `path` to start from, of the architecture `net` as
+/// trained (`NetConfig::as_trained`): a mirrored file holds the same
+/// weights as a plain one.
 fn init_from(
     path: &Path,
     net: &rewag_net::NetConfig,
     device: &Device,
 ) -> Result<Model, TrainError> {
     let mut model = Model::load(path, None, device)?;
-    model.config.mirror = false;
+    model.config = model.config.as_trained();
     if model.config != *net {
         let text = |c: &rewag_net::NetConfig| serde_json::to_string(c).expect("config serializes");
         return Err(rewag_net::ModelError::Mismatch {
@@ -140,6 +138,9 @@ fn init_from(
     Ok(model)
 }
 
+/// The model on the plain CPU device, for inference and saving without
+/// the autodiff tape (its tensors unwrapped: a clone of the training
+/// model's would record every operation for a backward pass never taken).
 pub fn inference_copy(model: &Model) -> Model {
     use burn::module::Module;
     Model {
@@ -198,16 +199,14 @@ pub fn train(
     resume: bool,
     mut report: impl FnMut(Event),
 ) -> Result<Option<Recall>, TrainError> {
-    // Mirroring is how the weights are used, not how they are trained
-    // (`NetConfig::mirror`): the run sees the plain model, the file says it.
-    let mirror = cfg.net.mirror;
+    // Mirroring, the central crop and turn blending are how the weights are
+    // used, not how they are trained (`NetConfig::as_trained`): the run sees
+    // the plain model, the file says them.
+    let usage = cfg.net.clone();
     let plain_cfg;
-    let cfg = if mirror {
+    let cfg = if usage != usage.as_trained() {
         plain_cfg = TrainConfig {
-            net: rewag_net::NetConfig {
-                mirror: false,
-                ..cfg.net.clone()
-            },
+            net: usage.as_trained(),
             ..cfg.clone()
         };
         &plain_cfg
@@ -329,7 +328,7 @@ pub fn train(
     if matches!(source, ExampleSource::Cities(_)) {
         trained.tiling = Some(tiling);
     }
-    trained.config.mirror = mirror;
+    trained.config = trained.config.used_as(&usage);
     trained.save(&cfg.out)?;
     report(Event::Saved {
         path: cfg.out.clone(),
