@@ -5,7 +5,9 @@ use rayon::prelude::*;
 use rewag_db::Database;
 use rewag_filter::{MeasurementModel, Particles, SimilarityLikelihood, SimilarityModel};
 use rewag_geo::TileGrid;
-use rewag_net::shortcut::{similarities, FrameScorer, Headings, ParticlePoses, TileCache};
+use rewag_net::shortcut::{
+    similarities, similarities_again, FrameScorer, Headings, ParticlePoses, TileCache,
+};
 use rewag_net::turn::bracketing_poses;
 use std::time::{Duration, Instant};
 
@@ -147,7 +149,13 @@ impl MeasurementModel for TileMeasurement<'_> {
                 }
                 None => Headings::PerParticle(&poses.headings),
             };
-            similarities(
+            // The second turn reuses the rows the first computed.
+            let score = if which == 0 {
+                similarities
+            } else {
+                similarities_again
+            };
+            score(
                 self.scorer,
                 &tiles,
                 &ParticlePoses {

@@ -176,8 +176,22 @@ pub fn similarities<'t>(
     cache: &mut TileCache,
     out: &mut [f32],
 ) {
-    assert_eq!(poses.tiles.len(), out.len());
     cache.next_frame();
+    similarities_again(scorer, tiles, poses, cache, out);
+}
+
+/// [`similarities`] of more poses of the frame it last scored with
+/// `cache`, with the same `scorer` and `tiles`: the rows it computed then
+/// are reused (a particle's next turn is often another's nearest:
+/// `NetConfig::turn_blend`).
+pub fn similarities_again<'t>(
+    scorer: &FrameScorer,
+    tiles: &(dyn Fn(u32) -> Option<&'t [f32]> + Sync),
+    poses: &ParticlePoses<'_>,
+    cache: &mut TileCache,
+    out: &mut [f32],
+) {
+    assert_eq!(poses.tiles.len(), out.len());
     let occupied = cache.mark(poses.tiles);
     let coefficients: Vec<Option<TileCoefficients>> = occupied
         .par_iter()
