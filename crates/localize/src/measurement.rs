@@ -8,7 +8,7 @@ use rewag_geo::TileGrid;
 use rewag_net::shortcut::{
     similarities, similarities_again, FrameScorer, Headings, ParticlePoses, TileCache,
 };
-use rewag_net::turn::bracketing_poses;
+use rewag_net::turn::{bracketing_poses, tile_pose, TilePose};
 use std::time::{Duration, Instant};
 
 /// One frame's measurement: the frame's scorer, the camera heading (shared
@@ -80,48 +80,84 @@ pub struct TurnPoses {
 }
 
 impl TurnPoses {
-    /// Turn `which` (0: the nearest, 1: the next) of every particle.
-    fn fill(
-        &mut self,
-        grid: &TileGrid,
-        turns: usize,
-        particles: &Particles,
-        heading: Option<f64>,
-        which: usize,
-    ) {
-        let n = particles.len();
-        let bins = if turns > 1 { turns } else { 0 };
-        let own = particles.heading.as_deref();
-        assert!(
-            heading.is_some() || own.is_some(),
-            "no shared heading and no particle headings"
-        );
+    fn resize(&mut self, n: usize) {
         self.tiles.resize(n, None);
         self.offsets.resize(n, [0.0; 2]);
         self.headings.resize(n, 0.0);
         self.weights.resize(n, 0.0);
         self.similarities.resize(n, 0.0);
-        self.tiles
-            .par_iter_mut()
-            .zip(self.offsets.par_iter_mut())
-            .zip(self.headings.par_iter_mut())
-            .zip(self.weights.par_iter_mut())
-            .enumerate()
-            .for_each(
-                |(i, (((t, o), h), w))| match grid.locate(particles.position(i)) {
-                    Some(loc) => {
-                        let psi = heading.unwrap_or_else(|| own.expect("checked")[i]);
-                        let (pose, weight) =
-                            bracketing_poses(bins, psi, loc.offset.dx, loc.offset.dy)[which];
-                        *t = grid.index(loc.tile).map(|k| (k * turns + pose.bin) as u32);
-                        *o = [pose.dx, pose.dy];
-                        *h = pose.heading;
-                        *w = weight;
-                    }
-                    None => *t = None,
-                },
-            );
     }
+
+    /// Particle i in a turn: its tile's row, offset, leftover heading and
+    /// the turn's weight, as one borrow of the four slots.
+    fn set(
+        slot: (&mut Option<u32>, &mut [f32; 2], &mut f32, &mut f32),
+        row: Option<u32>,
+        pose: TilePose,
+        weight: f32,
+    ) {
+        let (t, o, h, w) = slot;
+        *t = row;
+        *o = [pose.dx, pose.dy];
+        *h = pose.heading;
+        *w = weight;
+    }
+}
+
+/// The particles in the turns they are scored in: `turns[0]` the nearest
+/// to each one's heading and, when `blend`, `turns[1]` the next
+/// (`bracketing_poses`), each particle located once.
+fn fill_turns(
+    turns: &mut [TurnPoses; 2],
+    grid: &TileGrid,
+    turns_per_tile: usize,
+    particles: &Particles,
+    heading: Option<f64>,
+    blend: bool,
+) {
+    let n = particles.len();
+    let bins = if turns_per_tile > 1 {
+        turns_per_tile
+    } else {
+        0
+    };
+    let own = particles.heading.as_deref();
+    assert!(
+        heading.is_some() || own.is_some(),
+        "no shared heading and no particle headings"
+    );
+    turns.iter_mut().for_each(|t| t.resize(n));
+    let [near, next] = turns;
+    near.tiles
+        .par_iter_mut()
+        .zip(near.offsets.par_iter_mut())
+        .zip(near.headings.par_iter_mut())
+        .zip(near.weights.par_iter_mut())
+        .zip(next.tiles.par_iter_mut())
+        .zip(next.offsets.par_iter_mut())
+        .zip(next.headings.par_iter_mut())
+        .zip(next.weights.par_iter_mut())
+        .enumerate()
+        .for_each(|(i, (((((((t0, o0), h0), w0), t1), o1), h1), w1))| {
+            let Some(loc) = grid.locate(particles.position(i)) else {
+                (*t0, *t1) = (None, None);
+                return;
+            };
+            let psi = heading.unwrap_or_else(|| own.expect("checked")[i]);
+            let (dx, dy) = (loc.offset.dx, loc.offset.dy);
+            let row = |bin: usize| {
+                grid.index(loc.tile)
+                    .map(|k| (k * turns_per_tile + bin) as u32)
+            };
+            if blend {
+                let [(a, wa), (b, wb)] = bracketing_poses(bins, psi, dx, dy);
+                TurnPoses::set((t0, o0, h0, w0), row(a.bin), a, wa);
+                TurnPoses::set((t1, o1, h1, w1), row(b.bin), b, wb);
+            } else {
+                let a = tile_pose(bins, psi, dx, dy);
+                TurnPoses::set((t0, o0, h0, w0), row(a.bin), a, 1.0);
+            }
+        });
 }
 
 impl MeasurementModel for TileMeasurement<'_> {
@@ -138,9 +174,16 @@ impl MeasurementModel for TileMeasurement<'_> {
         let scored = if self.blend_turns && turns > 1 { 2 } else { 1 };
         let db = self.db;
         let tiles = move |r: u32| db.row(r as usize);
+        fill_turns(
+            &mut b.turns,
+            grid,
+            turns,
+            particles,
+            self.heading,
+            scored == 2,
+        );
         for which in 0..scored {
             let poses = &mut b.turns[which];
-            poses.fill(grid, turns, particles, self.heading, which);
             let headings = match self.heading {
                 // One heading, one turn and one leftover for every particle.
                 Some(psi) => {
