@@ -81,10 +81,8 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         .map_err(|why| anyhow::anyhow!("{} as asked: {why}", a.model.display()))?;
     if config != model.config {
         eprintln!(
-            "using the model mirrored {}, central crop {}, turns blended {}: its hash changes{}",
-            config.mirror,
-            config.ground_crop,
-            config.turn_blend,
+            "using the model {}: its hash changes{}",
+            usage(&config).unwrap_or_else(|| "plain".into()),
             if a.write {
                 "; rebuild its databases"
             } else {
@@ -119,24 +117,26 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         model
             .save(&a.model)
             .with_context(|| format!("writing σ into {}", a.model.display()))?;
-        let c = &model.config;
-        let used: Vec<&str> = [
-            (c.mirror, "mirrored"),
-            (c.ground_crop > 0.0, "central crop"),
-            (c.turn_blend, "turns blended"),
-        ]
-        .into_iter()
-        .filter_map(|(on, what)| on.then_some(what))
-        .collect();
         println!(
             "wrote σ = {stored}{} into {}",
-            if used.is_empty() {
-                String::new()
-            } else {
-                format!(" ({})", used.join(", "))
-            },
+            usage(&model.config).map_or(String::new(), |u| format!(" ({u})")),
             a.model.display()
         );
     }
     Ok(())
+}
+
+/// How a model's weights are used, beyond plain: "mirrored, central crop
+/// 0.8, turns blended"; `None` for a plain model.
+fn usage(c: &rewag_net::NetConfig) -> Option<String> {
+    let crop = format!("central crop {}", c.ground_crop);
+    let used: Vec<&str> = [
+        (c.mirror, "mirrored"),
+        (c.ground_crop > 0.0, crop.as_str()),
+        (c.turn_blend, "turns blended"),
+    ]
+    .into_iter()
+    .filter_map(|(on, what)| on.then_some(what))
+    .collect();
+    (!used.is_empty()).then(|| used.join(", "))
 }

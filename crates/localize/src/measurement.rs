@@ -116,11 +116,7 @@ fn fill_turns(
     blend: bool,
 ) {
     let n = particles.len();
-    let bins = if turns_per_tile > 1 {
-        turns_per_tile
-    } else {
-        0
-    };
+    let bins = heading_bins(turns_per_tile);
     let own = particles.heading.as_deref();
     assert!(
         heading.is_some() || own.is_some(),
@@ -160,6 +156,16 @@ fn fill_turns(
         });
 }
 
+/// The heading bins of a database of `turns` rows per tile: 0 (north-up)
+/// for one.
+fn heading_bins(turns: usize) -> usize {
+    if turns > 1 {
+        turns
+    } else {
+        0
+    }
+}
+
 impl MeasurementModel for TileMeasurement<'_> {
     fn log_likelihoods(&mut self, particles: &Particles, out: &mut [f64]) {
         let start = Instant::now();
@@ -182,14 +188,14 @@ impl MeasurementModel for TileMeasurement<'_> {
             self.heading,
             scored == 2,
         );
+        // A shared heading: one pair of turns and leftovers for every particle.
+        let shared = self
+            .heading
+            .map(|psi| bracketing_poses(heading_bins(turns), psi, 0.0, 0.0));
         for which in 0..scored {
             let poses = &mut b.turns[which];
-            let headings = match self.heading {
-                // One heading, one turn and one leftover for every particle.
-                Some(psi) => {
-                    let bins = if turns > 1 { turns } else { 0 };
-                    Headings::Shared(bracketing_poses(bins, psi, 0.0, 0.0)[which].0.heading)
-                }
+            let headings = match shared {
+                Some(pair) => Headings::Shared(pair[which].0.heading),
                 None => Headings::PerParticle(&poses.headings),
             };
             // The second turn reuses the rows the first computed.

@@ -43,12 +43,7 @@ fn a_cropping_model_sums_the_views_and_its_centres_descriptors() {
     assert_eq!(t, plain.tile_descriptors(&[&tile]));
     let c = &plain.config;
     let head_out = |image: &RgbImage, u: [f32; 4]| {
-        let frame = plain.ground_frame(preprocess::batch(
-            &[image],
-            c.ground_size,
-            c.normalization,
-            &plain.device,
-        ));
+        let frame = plain.view_frame(image);
         let poses = plain.pose_tensor(&[u]);
         to_vec(
             plain
