@@ -2,6 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::pose::PoseEncoding;
 use crate::turn::{bin_up, in_turn, tile_pose, TilePose};
 
 /// The layers of a backbone: 3×3 convolutions (padding 1, each followed by
@@ -102,66 +103,6 @@ impl Backbone {
     pub fn reduction(&self) -> usize {
         let pools = self.layers().iter().filter(|l| **l == Layer::Pool).count();
         1usize.checked_shl(pools as u32).unwrap_or(usize::MAX)
-    }
-}
-
-/// What the ground branch is told about the particle's pose.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum PoseEncoding {
-    /// ReWAG: u = (cos ψ, sin ψ, δx, δy).
-    #[default]
-    Full,
-    /// ReWAG with the offset in the camera's frame: u = (cos ψ, sin ψ,
-    /// δ ahead, δ right). The head is affine in u (the shortcut needs it),
-    /// and what an offset means for a view — how much of the tile lies ahead
-    /// of the camera, how much to its side — is δ rotated by ψ, a product of
-    /// heading and offset terms that an affine head cannot form from
-    /// (cos ψ, sin ψ, δx, δy). Rotated first, it is linear in u. Trained
-    /// with best-offset negatives it is ignored all the same (README, pose
-    /// ablation): an experiment, not the shipped encoding.
-    CameraFrame,
-    /// Ablation "without position": u = (cos ψ, sin ψ).
-    HeadingOnly,
-    /// WAG: no pose input.
-    None,
-}
-
-impl PoseEncoding {
-    pub fn dim(self) -> usize {
-        match self {
-            Self::Full | Self::CameraFrame => 4,
-            Self::HeadingOnly => 2,
-            Self::None => 0,
-        }
-    }
-
-    /// Whether u carries the in-tile offset (and so a tile's score varies
-    /// with where in it the particle sits).
-    pub fn uses_offset(self) -> bool {
-        matches!(self, Self::Full | Self::CameraFrame)
-    }
-
-    /// u for a camera heading ψ (radians, clockwise from north) and a
-    /// normalized in-tile offset δ (east, north).
-    #[inline]
-    pub fn encode(self, heading: f32, dx: f32, dy: f32) -> [f32; 4] {
-        let (s, c) = heading.sin_cos();
-        self.encode_rotated(c, s, dx, dy)
-    }
-
-    /// [`Self::encode`] from cos ψ and sin ψ already computed (a frame's
-    /// particles share one heading).
-    #[inline]
-    pub fn encode_rotated(self, c: f32, s: f32, dx: f32, dy: f32) -> [f32; 4] {
-        match self {
-            Self::Full => [c, s, dx, dy],
-            // ψ is clockwise from north, so the camera looks along (sin ψ,
-            // cos ψ) in (east, north) and its right is (cos ψ, −sin ψ).
-            Self::CameraFrame => [c, s, dx * s + dy * c, dx * c - dy * s],
-            Self::HeadingOnly => [c, s, 0.0, 0.0],
-            Self::None => [0.0; 4],
-        }
     }
 }
 
@@ -450,13 +391,7 @@ impl NetConfig {
     /// tile and along the turned tile's right with heading bins, as
     /// [`Self::tile_pose`] gives it.
     pub fn mirror_signs(&self) -> [f32; 4] {
-        match self.pose {
-            PoseEncoding::Full => [1.0, -1.0, -1.0, 1.0],
-            // (cos ψ, sin ψ, along, across): the camera's right (across) flips.
-            PoseEncoding::CameraFrame => [1.0, -1.0, 1.0, -1.0],
-            PoseEncoding::HeadingOnly => [1.0, -1.0, 1.0, 1.0],
-            PoseEncoding::None => [1.0; 4],
-        }
+        self.pose.mirror_signs()
     }
 
     /// u of the mirrored pose: u signed by [`Self::mirror_signs`].
@@ -612,145 +547,4 @@ impl NetConfig {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::PoseEncoding;
-    use std::f32::consts::FRAC_PI_2;
-
-    fn close(a: [f32; 4], b: [f32; 4]) -> bool {
-        a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6)
-    }
-
-    #[test]
-    fn camera_frame_offsets_are_ahead_and_right_of_the_camera() {
-        let enc = PoseEncoding::CameraFrame;
-        // Facing north, ahead is north (δy) and right is east (δx).
-        assert!(close(enc.encode(0.0, 0.3, 0.1), [1.0, 0.0, 0.1, 0.3]));
-        // Facing east, ahead is east and right is south.
-        assert!(close(
-            enc.encode(FRAC_PI_2, 0.3, 0.1),
-            [0.0, 1.0, 0.3, -0.1]
-        ));
-        // Facing south-west, a point to the south-west is straight ahead.
-        let sw = 5.0 * std::f32::consts::FRAC_PI_4;
-        let [_, _, ahead, right] = enc.encode(sw, -0.2, -0.2);
-        assert!((ahead - 0.2 * 2f32.sqrt()).abs() < 1e-6 && right.abs() < 1e-6);
-        // The world-frame encoding leaves the offset as given.
-        assert!(close(
-            PoseEncoding::Full.encode(FRAC_PI_2, 0.3, 0.1),
-            [0.0, 1.0, 0.3, 0.1]
-        ));
-    }
-}
-
-#[cfg(test)]
-mod bin_tests {
-    use super::{NetConfig, PoseEncoding};
-
-    #[test]
-    fn a_tile_sector_needs_heading_bins_and_a_half_angle() {
-        let binned = NetConfig {
-            heading_bins: 8,
-            tile_sector_deg: 60.0,
-            ..NetConfig::tiny()
-        };
-        assert_eq!(binned.validate(), Ok(()));
-        let north_up = NetConfig {
-            heading_bins: 0,
-            ..binned.clone()
-        };
-        assert!(north_up.validate().unwrap_err().contains("heading bins"));
-        for a in [-1.0, 181.0, f64::NAN] {
-            let bad = NetConfig {
-                tile_sector_deg: a,
-                ..binned.clone()
-            };
-            assert!(
-                bad.validate().unwrap_err().contains("tile_sector_deg"),
-                "{a}"
-            );
-        }
-        // Left out of the serialized config at 0, so older hashes hold.
-        let plain = serde_json::to_string(&NetConfig::tiny()).unwrap();
-        assert!(!plain.contains("tile_sector_deg"));
-        assert!(serde_json::to_string(&binned)
-            .unwrap()
-            .contains("tile_sector_deg"));
-    }
-
-    #[test]
-    fn training_sees_the_architecture_without_how_it_is_used() {
-        let used = NetConfig {
-            heading_bins: 16,
-            mirror: true,
-            ground_crop: 0.8,
-            turn_blend: true,
-            ..NetConfig::small()
-        };
-        let trained = used.as_trained();
-        assert!(!trained.mirror && trained.ground_crop == 0.0 && !trained.turn_blend);
-        assert_eq!(trained.heading_bins, 16);
-        assert_eq!(trained.used_as(&used), used);
-        // A plain model is trained as it is used.
-        let plain = NetConfig::small();
-        assert_eq!(plain.as_trained(), plain);
-    }
-
-    #[test]
-    fn mirror_signs_mirror_the_pose() {
-        // Mirrored left to right, a pose at heading ψ and offset (δx, δy)
-        // in the tile's (column, row-up) axes is at −ψ and (−δx, δy).
-        for pose in [
-            PoseEncoding::Full,
-            PoseEncoding::CameraFrame,
-            PoseEncoding::HeadingOnly,
-            PoseEncoding::None,
-        ] {
-            let c = NetConfig {
-                pose,
-                ..NetConfig::tiny()
-            };
-            for (h, dx, dy) in [
-                (0.4f32, 0.3f32, -0.2f32),
-                (-2.5, -0.1, 0.45),
-                (3.1, 0.25, 0.0),
-            ] {
-                let got = c.mirror_pose(pose.encode(h, dx, dy));
-                let want = pose.encode(-h, -dx, dy);
-                for i in 0..4 {
-                    assert!(
-                        (got[i] - want[i]).abs() < 1e-6,
-                        "{pose:?} {i}: {got:?} {want:?}"
-                    );
-                }
-            }
-        }
-        // Left out of the serialized config when off, so older hashes hold.
-        assert!(!serde_json::to_string(&NetConfig::tiny())
-            .unwrap()
-            .contains("mirror"));
-    }
-
-    #[test]
-    fn a_ground_canvas_is_a_fov_and_left_out_when_off() {
-        let canvas = NetConfig {
-            ground_canvas_deg: 90.0,
-            ..NetConfig::tiny()
-        };
-        assert_eq!(canvas.validate(), Ok(()));
-        for c in [-1.0, 180.0, f64::INFINITY, f64::NAN] {
-            let bad = NetConfig {
-                ground_canvas_deg: c,
-                ..NetConfig::tiny()
-            };
-            assert!(
-                bad.validate().unwrap_err().contains("ground_canvas_deg"),
-                "{c}"
-            );
-        }
-        let plain = serde_json::to_string(&NetConfig::tiny()).unwrap();
-        assert!(!plain.contains("ground_canvas_deg"));
-        assert!(serde_json::to_string(&canvas)
-            .unwrap()
-            .contains("ground_canvas_deg"));
-    }
-}
+mod tests;

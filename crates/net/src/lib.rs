@@ -5,7 +5,7 @@
 //! similarity says how well they match: a backbone ([`backbone`], VGG-16 or
 //! a small CPU stack, torchvision weight names), then a SAFA head
 //! ([`safa`]). The ground branch also takes the pose of the hypothesis
-//! being scored, u = (cos ψ, sin ψ, δx, δy) ([`config::PoseEncoding`]).
+//! being scored, u = (cos ψ, sin ψ, δx, δy) ([`pose::PoseEncoding`]).
 //!
 //! Scoring many particles per frame does not need the head per particle:
 //! the head is affine in u, so one backbone pass plus [`Model::pose_basis`]
@@ -42,6 +42,7 @@ pub mod config;
 pub mod conv_block;
 mod conv_kernel;
 mod model;
+pub mod pose;
 pub mod preprocess;
 pub mod safa;
 pub mod shortcut;
