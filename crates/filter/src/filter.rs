@@ -421,9 +421,9 @@ impl ParticleFilter {
         }
     }
 
-    /// The estimate scored against the true position.
-    pub fn metrics(&self, truth: Enu) -> StepMetrics {
-        let estimate = self.estimate();
+    /// An estimate of this cloud (from [`Self::estimate`], which is not
+    /// computed twice) scored against the true position.
+    pub fn metrics(&self, estimate: Estimate, truth: Enu) -> StepMetrics {
         let p = &self.particles;
         StepMetrics {
             estimate,

@@ -7,8 +7,10 @@ use crate::motion::BLOCK;
 use rayon::prelude::*;
 use rewag_geo::Enu;
 
-/// Below this many particles the work is done on one thread.
-const PARALLEL_MIN: usize = 65_536;
+/// Below this many particles the work is done on one thread: from two
+/// blocks up the blocks go to rayon (the paper's 30,000 particles are
+/// four, a frame's weight sums then run on both of this machine's cores).
+const PARALLEL_MIN: usize = 2 * BLOCK;
 
 /// f over each fixed block of 0..n, combined with `add` in block order
 /// from `zero`: deterministic for any thread count.
@@ -114,9 +116,18 @@ pub fn ess(log_weights: &[f64]) -> f64 {
 
 /// Weighted mean position.
 pub fn mean(x: &[f64], y: &[f64], log_weights: &[f64]) -> Enu {
-    let n = x.len();
-    let mx = block_sum(n, |r| r.map(|i| log_weights[i].exp() * x[i]).sum());
-    let my = block_sum(n, |r| r.map(|i| log_weights[i].exp() * y[i]).sum());
+    // One pass for both sums (a weight per particle).
+    let (mx, my) = block_fold(
+        x.len(),
+        |r| {
+            r.fold((-0.0, -0.0), |(mx, my), i| {
+                let w = log_weights[i].exp();
+                (mx + w * x[i], my + w * y[i])
+            })
+        },
+        (-0.0, -0.0),
+        |a, b| (a.0 + b.0, a.1 + b.1),
+    );
     Enu::new(mx, my)
 }
 

@@ -405,7 +405,7 @@ impl<'a> Localizer<'a> {
         let estimate = self.filter.estimate();
         let (error, particle_rmse) = match frame.truth {
             Some(t) => {
-                let m = self.filter.metrics(t);
+                let m = self.filter.metrics(estimate, t);
                 (Some(m.error), Some(m.particle_rmse))
             }
             None => (None, None),

@@ -8,7 +8,7 @@ use rewag_geo::TileGrid;
 use rewag_net::shortcut::{
     similarities, similarities_again, FrameScorer, Headings, ParticlePoses, TileCache,
 };
-use rewag_net::turn::{bracketing_poses, tile_pose, TilePose};
+use rewag_net::turn::{TilePose, Turns};
 use std::time::{Duration, Instant};
 
 /// One frame's measurement: the frame's scorer, the camera heading (shared
@@ -106,7 +106,7 @@ impl TurnPoses {
 
 /// The particles in the turns they are scored in: `turns[0]` the nearest
 /// to each one's heading and, when `blend`, `turns[1]` the next
-/// (`bracketing_poses`), each particle located once.
+/// (`Turns::bracketing`), each particle located once.
 fn fill_turns(
     turns: &mut [TurnPoses; 2],
     grid: &TileGrid,
@@ -116,7 +116,7 @@ fn fill_turns(
     blend: bool,
 ) {
     let n = particles.len();
-    let bins = heading_bins(turns_per_tile);
+    let axes = Turns::new(heading_bins(turns_per_tile));
     let own = particles.heading.as_deref();
     assert!(
         heading.is_some() || own.is_some(),
@@ -146,11 +146,11 @@ fn fill_turns(
                     .map(|k| (k * turns_per_tile + bin) as u32)
             };
             if blend {
-                let [(a, wa), (b, wb)] = bracketing_poses(bins, psi, dx, dy);
+                let [(a, wa), (b, wb)] = axes.bracketing(psi, dx, dy);
                 TurnPoses::set((t0, o0, h0, w0), row(a.bin), a, wa);
                 TurnPoses::set((t1, o1, h1, w1), row(b.bin), b, wb);
             } else {
-                let a = tile_pose(bins, psi, dx, dy);
+                let a = axes.nearest(psi, dx, dy);
                 TurnPoses::set((t0, o0, h0, w0), row(a.bin), a, 1.0);
             }
         });
@@ -191,7 +191,7 @@ impl MeasurementModel for TileMeasurement<'_> {
         // A shared heading: one pair of turns and leftovers for every particle.
         let shared = self
             .heading
-            .map(|psi| bracketing_poses(heading_bins(turns), psi, 0.0, 0.0));
+            .map(|psi| Turns::new(heading_bins(turns)).bracketing(psi, 0.0, 0.0));
         for which in 0..scored {
             let poses = &mut b.turns[which];
             let headings = match shared {

@@ -5,11 +5,22 @@
 /// Which of `bins` evenly spaced headings (the first north) is nearest
 /// `heading` (radians): 0 when there are none (north-up tiles).
 pub fn heading_bin(heading: f64, bins: usize) -> usize {
+    nearest(bins, heading).0
+}
+
+/// The turn of `bins` nearest `heading` and the heading left over,
+/// ψ − up, within half a bin of 0 (no wrapping needed: ψ less a whole
+/// number of bins); (0, ψ) when the tiles are north-up.
+fn nearest(bins: usize, heading: f64) -> (usize, f64) {
     if bins == 0 {
-        return 0;
+        return (0, heading);
     }
     let width = std::f64::consts::TAU / bins as f64;
-    ((heading / width).round().rem_euclid(bins as f64) as usize) % bins
+    let k = (heading / width).round();
+    (
+        (k as i64).rem_euclid(bins as i64) as usize,
+        heading - k * width,
+    )
 }
 
 /// The heading (radians) of bin `bin` of `bins` (0 when there are none).
@@ -26,32 +37,20 @@ pub fn bin_up(bin: usize, bins: usize) -> f64 {
 /// turned tile's right is (cos θ, −sin θ) in (east, north), its up
 /// (sin θ, cos θ).
 pub fn in_turn(up: f64, heading: f64, dx: f64, dy: f64) -> (f32, f32, f32) {
-    let (s, c) = up.sin_cos();
-    (
-        rewag_geo::heading::diff_rad(heading, up) as f32,
-        (dx * c - dy * s) as f32,
-        (dx * s + dy * c) as f32,
-    )
+    let (x, y) = turned(up.sin_cos(), dx, dy);
+    (rewag_geo::heading::diff_rad(heading, up) as f32, x, y)
 }
 
-/// The pose (heading ψ, offset δ east/north) as the turn of `bins` (0:
-/// north-up) nearest its heading sees it; [`crate::NetConfig::tile_pose`]
-/// for a model's own bins.
+/// δ (east, north) in the axes of a turn whose up has sine and cosine
+/// `axes`: (right, up).
+fn turned((s, c): (f64, f64), dx: f64, dy: f64) -> (f32, f32) {
+    ((dx * c - dy * s) as f32, (dx * s + dy * c) as f32)
+}
+
+/// The pose as the turn of `bins` (0: north-up) nearest its heading sees
+/// it; [`crate::NetConfig::tile_pose`] for a model's own bins.
 pub fn tile_pose(bins: usize, heading: f64, dx: f64, dy: f64) -> TilePose {
-    let bin = heading_bin(heading, bins);
-    let up = bin_up(bin, bins);
-    let (heading, dx, dy) = if bins == 0 {
-        (heading as f32, dx as f32, dy as f32)
-    } else {
-        in_turn(up, heading, dx, dy)
-    };
-    TilePose {
-        bin,
-        up,
-        heading,
-        dx,
-        dy,
-    }
+    near_pose(bins, heading, dx, dy, |b| bin_up(b, bins).sin_cos())
 }
 
 /// A pose as the two turns either side of its heading see it, each with
@@ -62,23 +61,102 @@ pub fn tile_pose(bins: usize, heading: f64, dx: f64, dy: f64) -> TilePose {
 /// changes continuously as its heading crosses the edge of a bin. North-up
 /// tiles: the pose as given, twice, weighing 1 and 0.
 pub fn bracketing_poses(bins: usize, heading: f64, dx: f64, dy: f64) -> [(TilePose, f32); 2] {
-    let near = tile_pose(bins, heading, dx, dy);
+    bracketing_with(bins, heading, dx, dy, |b| bin_up(b, bins).sin_cos())
+}
+
+/// A tile's turns with the axes of each computed once, for finding many
+/// poses' turns: [`tile_pose`] and [`bracketing_poses`] without a sine and
+/// cosine per pose and turn, which were a tenth of a frame without a
+/// compass (docs/performance.md).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Turns {
+    bins: usize,
+    /// (sin up, cos up) of each turn.
+    axes: Vec<(f64, f64)>,
+}
+
+impl Turns {
+    /// The turns of `bins` heading bins (0: north-up, one turn).
+    pub fn new(bins: usize) -> Self {
+        Self {
+            bins,
+            axes: (0..bins.max(1))
+                .map(|b| bin_up(b, bins).sin_cos())
+                .collect(),
+        }
+    }
+
+    /// [`tile_pose`].
+    pub fn nearest(&self, heading: f64, dx: f64, dy: f64) -> TilePose {
+        near_pose(self.bins, heading, dx, dy, |b| self.axes[b])
+    }
+
+    /// [`bracketing_poses`].
+    pub fn bracketing(&self, heading: f64, dx: f64, dy: f64) -> [(TilePose, f32); 2] {
+        bracketing_with(self.bins, heading, dx, dy, |b| self.axes[b])
+    }
+}
+
+/// [`tile_pose`], the turn's axes from `axes`.
+fn near_pose(
+    bins: usize,
+    heading: f64,
+    dx: f64,
+    dy: f64,
+    axes: impl Fn(usize) -> (f64, f64),
+) -> TilePose {
+    let (bin, left) = nearest(bins, heading);
+    pose_in(bins, bin, left, dx, dy, &axes)
+}
+
+/// The pose in turn `bin`, its heading `left` over.
+fn pose_in(
+    bins: usize,
+    bin: usize,
+    left: f64,
+    dx: f64,
+    dy: f64,
+    axes: impl Fn(usize) -> (f64, f64),
+) -> TilePose {
+    let (dx, dy) = if bins == 0 {
+        (dx as f32, dy as f32)
+    } else {
+        turned(axes(bin), dx, dy)
+    };
+    TilePose {
+        bin,
+        up: bin_up(bin, bins),
+        heading: left as f32,
+        dx,
+        dy,
+    }
+}
+
+/// [`bracketing_poses`], the turns' axes from `axes`.
+fn bracketing_with(
+    bins: usize,
+    heading: f64,
+    dx: f64,
+    dy: f64,
+    axes: impl Fn(usize) -> (f64, f64),
+) -> [(TilePose, f32); 2] {
+    let (bin, left) = nearest(bins, heading);
+    let near = pose_in(bins, bin, left, dx, dy, &axes);
     if bins == 0 {
         return [(near, 1.0), (near, 0.0)];
     }
     let width = std::f64::consts::TAU / bins as f64;
-    let bin = (near.bin + if near.heading >= 0.0 { 1 } else { bins - 1 }) % bins;
-    let up = bin_up(bin, bins);
-    let (h, x, y) = in_turn(up, heading, dx, dy);
-    let w = (f64::from(near.heading).abs() / width).min(0.5) as f32;
-    let next = TilePose {
-        bin,
-        up,
-        heading: h,
-        dx: x,
-        dy: y,
+    // The next turn on the heading's side, and the heading left over in it.
+    let (next, rest) = if left >= 0.0 {
+        ((bin + 1) % bins, left - width)
+    } else {
+        ((bin + bins - 1) % bins, left + width)
     };
-    [(near, 1.0 - w), (next, w)]
+    let w = (left.abs() / width).min(0.5) as f32;
+    [
+        (near, 1.0 - w),
+        (pose_in(bins, next, rest, dx, dy, &axes), w),
+    ]
 }
 
 /// A pose as a turned tile sees it ([`tile_pose`]).
@@ -97,7 +175,7 @@ pub struct TilePose {
 
 #[cfg(test)]
 mod tests {
-    use super::{bracketing_poses, heading_bin, tile_pose};
+    use super::{bracketing_poses, heading_bin, in_turn, tile_pose, Turns};
     use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
     #[test]
@@ -169,5 +247,36 @@ mod tests {
         // North-up tiles: one pose, weighing all.
         let [(a, wa), (b, wb)] = bracketing_poses(0, 2.0, 0.1, -0.2);
         assert_eq!((a, wa, wb), (b, 1.0, 0.0));
+    }
+
+    #[test]
+    fn a_table_of_turns_finds_the_turns_the_rotation_does() {
+        // Against in_turn's rotation and wrapped difference, computed
+        // anew for each pose, at headings all round and past a full turn.
+        for bins in [4, 16] {
+            let turns = Turns::new(bins);
+            for k in 0..200 {
+                let psi = k as f64 * 0.0913 - 3.0;
+                let (dx, dy) = (0.3 - 0.004 * k as f64, -0.2 + 0.003 * k as f64);
+                for (t, w) in turns.bracketing(psi, dx, dy) {
+                    let (h, x, y) = in_turn(t.up, psi, dx, dy);
+                    assert!(
+                        (t.heading - h).abs() < 1e-6
+                            && (t.dx - x).abs() < 1e-6
+                            && (t.dy - y).abs() < 1e-6,
+                        "{bins} bins, ψ {psi}, weight {w}: {t:?} against {:?}",
+                        (h, x, y)
+                    );
+                }
+                assert_eq!(
+                    turns.nearest(psi, dx, dy),
+                    turns.bracketing(psi, dx, dy)[0].0
+                );
+                assert_eq!(
+                    turns.bracketing(psi, dx, dy),
+                    bracketing_poses(bins, psi, dx, dy)
+                );
+            }
+        }
     }
 }
