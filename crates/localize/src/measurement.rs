@@ -106,17 +106,18 @@ impl TurnPoses {
 
 /// The particles in the turns they are scored in: `turns[0]` the nearest
 /// to each one's heading and, when `blend`, `turns[1]` the next
-/// (`Turns::bracketing`), each particle located once.
+/// (`Turns::bracketing`), each particle located once. `axes`: the turns of
+/// the database's `turns_per_tile`.
 fn fill_turns(
     turns: &mut [TurnPoses; 2],
     grid: &TileGrid,
     turns_per_tile: usize,
+    axes: &Turns,
     particles: &Particles,
     heading: Option<f64>,
     blend: bool,
 ) {
     let n = particles.len();
-    let axes = Turns::new(heading_bins(turns_per_tile));
     let own = particles.heading.as_deref();
     assert!(
         heading.is_some() || own.is_some(),
@@ -180,18 +181,18 @@ impl MeasurementModel for TileMeasurement<'_> {
         let scored = if self.blend_turns && turns > 1 { 2 } else { 1 };
         let db = self.db;
         let tiles = move |r: u32| db.row(r as usize);
+        let axes = Turns::new(heading_bins(turns));
         fill_turns(
             &mut b.turns,
             grid,
             turns,
+            &axes,
             particles,
             self.heading,
             scored == 2,
         );
         // A shared heading: one pair of turns and leftovers for every particle.
-        let shared = self
-            .heading
-            .map(|psi| Turns::new(heading_bins(turns)).bracketing(psi, 0.0, 0.0));
+        let shared = self.heading.map(|psi| axes.bracketing(psi, 0.0, 0.0));
         for which in 0..scored {
             let poses = &mut b.turns[which];
             let headings = match shared {
