@@ -26,7 +26,8 @@ pub struct DriveArgs {
     pub spacing: f64,
     /// Horizontal field of view of the camera, degrees (1…180): a
     /// synthetic drive's; for an image sequence or KITTI drive, what a
-    /// model with a ground canvas lays each frame out from.
+    /// model with a ground canvas lays each frame out from, and what one
+    /// told the FOV is given.
     #[arg(long, default_value_t = 90.0, value_parser = crate::args::fov_deg)]
     pub fov: f64,
     /// Lighting of the camera frames: sunny, overcast or dusk.
@@ -323,6 +324,7 @@ impl FilterArgs {
             });
         }
         config.filter.tempering_ess = self.tempering_ess;
+        config.camera_fov_deg = Some(drive.fov);
         if self.multinomial_every_step {
             config.filter.resampling = rewag_filter::ResamplePolicy::rewag();
         }

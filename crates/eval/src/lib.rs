@@ -347,6 +347,7 @@ impl Settings {
             drive.mount_yaw.to_radians(),
         );
         config.filter.tempering_ess = self.tempering_ess;
+        config.camera_fov_deg = Some(drive.fov);
         if multinomial {
             config.filter.resampling = rewag_filter::ResamplePolicy::rewag();
         }

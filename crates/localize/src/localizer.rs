@@ -25,6 +25,10 @@ pub struct LocalizerConfig {
     /// Camera yaw relative to the vehicle, radians clockwise: turns
     /// odometry in the vehicle's axes into the camera heading's.
     pub mount_yaw: f64,
+    /// The camera's horizontal FOV, degrees: what a model told the FOV
+    /// ([`rewag_net::NetConfig::fov_input`]) is given, and must be; other
+    /// models do not use it.
+    pub camera_fov_deg: Option<f64>,
 }
 
 /// What the localizer makes of the frames' compass headings.
@@ -124,6 +128,7 @@ impl LocalizerConfig {
             },
             compass,
             mount_yaw,
+            camera_fov_deg: None,
         }
     }
 
@@ -137,6 +142,14 @@ impl LocalizerConfig {
                 return Err(FilterError::Config {
                     field: "compass.sigma",
                     why: format!("{sigma} is not a positive number"),
+                });
+            }
+        }
+        if let Some(fov) = self.camera_fov_deg {
+            if !(fov > 0.0 && fov < 180.0) {
+                return Err(FilterError::Config {
+                    field: "camera_fov_deg",
+                    why: format!("{fov} is not a FOV in (0, 180) degrees"),
                 });
             }
         }
@@ -269,6 +282,7 @@ pub struct Localizer<'a> {
     similarity: SimilarityModel,
     compass: Compass,
     mount_yaw: f64,
+    camera_fov_deg: Option<f64>,
     buffers: Buffers,
     /// Frames seen, measured or only predicted through.
     frames: usize,
@@ -287,6 +301,13 @@ impl<'a> Localizer<'a> {
     ) -> Result<Self, LocalizeError> {
         config.validate()?;
         db.check_model(model)?;
+        if model.config.fov_input && config.camera_fov_deg.is_none() {
+            return Err(FilterError::Config {
+                field: "camera_fov_deg",
+                why: "the model's ground head is told the camera's FOV: give it".into(),
+            }
+            .into());
+        }
         let (min, max) = db.grid().bounds();
         let mut filter_config = config.filter.clone();
         if config.compass.per_particle() && filter_config.heading.is_none() {
@@ -301,6 +322,7 @@ impl<'a> Localizer<'a> {
             similarity: config.similarity,
             compass: config.compass,
             mount_yaw: config.mount_yaw,
+            camera_fov_deg: config.camera_fov_deg,
             buffers: Buffers::default(),
             frames: 0,
             last_heading: None,
@@ -362,7 +384,9 @@ impl<'a> Localizer<'a> {
 
     /// The frame's scorer: one pass of the ground branch.
     pub fn scorer(&self, image: &RgbImage) -> FrameScorer {
-        FrameScorer::new(self.model.pose_basis(&self.model.view_frame(image)))
+        // A model not told the FOV ignores it; one told it has it (`new`).
+        let fov = self.camera_fov_deg.unwrap_or(90.0);
+        FrameScorer::new(self.model.pose_basis(&self.model.view_frame(image, fov)))
     }
 
     /// One frame: predict with its odometry, weigh by its image.

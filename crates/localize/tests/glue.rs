@@ -23,6 +23,15 @@ fn setup_with_stride(dir: &std::path::Path, stride: f64) -> (City, Model, Databa
 /// A 480 m × 360 m database of 60 m tiles centred every `stride` metres,
 /// of a model with `heading_bins`.
 fn setup_with(dir: &std::path::Path, stride: f64, heading_bins: usize) -> (City, Model, Database) {
+    let config = NetConfig {
+        heading_bins,
+        ..NetConfig::tiny()
+    };
+    setup_model(dir, stride, config)
+}
+
+/// [`setup_with`] for a model of any architecture.
+fn setup_model(dir: &std::path::Path, stride: f64, config: NetConfig) -> (City, Model, Database) {
     let city = City::new(CityConfig {
         seed: 8,
         style: Style::Organic,
@@ -30,10 +39,6 @@ fn setup_with(dir: &std::path::Path, stride: f64, heading_bins: usize) -> (City,
         origin: None,
     })
     .unwrap();
-    let config = NetConfig {
-        heading_bins,
-        ..NetConfig::tiny()
-    };
     let model = Model::new(config, &Device::flex(), 3).unwrap();
     let area = SearchArea::in_frame(*city.frame(), Enu::new(-240.0, -180.0), 480.0, 360.0).unwrap();
     let grid = TileGrid::with_stride(area, 60.0, stride).unwrap();
@@ -112,7 +117,7 @@ fn one_frame(city: &City, model: &Model) -> rewag_net::GroundFrame {
         &Camera::street(Enu::new(10.0, 5.0), 1.0, 90.0, 32, 16),
         Condition::Sunny,
     );
-    model.view_frame(&img)
+    model.view_frame(&img, 90.0)
 }
 
 /// Every particle inside the database is scored, through the shortcut, as
@@ -304,6 +309,31 @@ fn a_run_writes_a_consistent_track() {
         }
     )
     .is_err());
+}
+
+/// A model whose ground head is told the FOV needs the camera's: without
+/// it the localizer refuses to start, rather than assume one.
+#[test]
+fn a_model_told_the_fov_needs_the_cameras() {
+    let dir = tempfile::tempdir().unwrap();
+    let told = NetConfig {
+        fov_input: true,
+        ..NetConfig::tiny()
+    };
+    let (_, model, db) = setup_model(dir.path(), 60.0, told);
+    let prior = || Initialization::Gaussian {
+        centre: Enu::new(0.0, 0.0),
+        sigma: 10.0,
+    };
+    let mut config = LocalizerConfig::default();
+    let Err(err) = Localizer::new(&model, &db, &config, prior()) else {
+        panic!("started without the camera's FOV");
+    };
+    assert!(err.to_string().contains("camera_fov_deg"), "{err}");
+    config.camera_fov_deg = Some(72.0);
+    assert!(Localizer::new(&model, &db, &config, prior()).is_ok());
+    config.camera_fov_deg = Some(200.0);
+    assert!(Localizer::new(&model, &db, &config, prior()).is_err());
 }
 
 /// The GPX file read back by an independent strict reader (the `gpx`

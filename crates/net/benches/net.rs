@@ -41,6 +41,7 @@ fn shortcut_vs_direct(c: &mut Criterion) {
     let frame = rewag_net::GroundFrame {
         mirrored: Vec::new(),
         features: vec![noise([c_, p], &mut rng, &device).clamp_min(0.0)],
+        fov_codes: vec![None],
     };
     let mut tiles: Vec<f32> = (0..300 * dim).map(|_| rng.random_range(0.0..1.0)).collect();
     for t in tiles.chunks_mut(dim) {

@@ -213,6 +213,15 @@ pub struct NetConfig {
     /// without it keep their hash.)
     #[serde(default, skip_serializing_if = "is_false")]
     pub turn_blend: bool,
+    /// The ground head told the camera's FOV: its attention takes
+    /// [`Self::fov_code`] beside the channel maximum m, so a head can
+    /// look at other columns of a narrower view. The FOV is the same for
+    /// every particle of a frame, so it joins g0 and the shortcut stays
+    /// exact (DESIGN.md §3). Every view must then come with its FOV.
+    /// (Left out of the serialized config when off, so that models
+    /// without it keep their hash.)
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub fov_input: bool,
 }
 
 fn is_zero(n: &usize) -> bool {
@@ -283,6 +292,7 @@ impl NetConfig {
             mirror: false,
             ground_crop: 0.0,
             turn_blend: false,
+            fov_input: false,
         }
     }
 
@@ -301,6 +311,7 @@ impl NetConfig {
             mirror: false,
             ground_crop: 0.0,
             turn_blend: false,
+            fov_input: false,
         }
     }
 
@@ -323,6 +334,7 @@ impl NetConfig {
             mirror: false,
             ground_crop: 0.0,
             turn_blend: false,
+            fov_input: false,
         }
     }
 
@@ -374,6 +386,19 @@ impl NetConfig {
         }
     }
 
+    /// What the ground head is told of a view's FOV (degrees) when it
+    /// takes one ([`Self::fov_input`]): (FOV − 90°) / 30°, so 0 at the
+    /// paper's 90° and −1 at 60°.
+    pub fn fov_code(&self, fov_deg: f64) -> Option<f32> {
+        self.fov_input.then(|| ((fov_deg - 90.0) / 30.0) as f32)
+    }
+
+    /// How many inputs the ground head's attention takes between the
+    /// channel maximum and the pose: 1 when told the FOV, else 0.
+    pub fn frame_inputs(&self) -> usize {
+        usize::from(self.fov_input)
+    }
+
     /// Descriptor length: K·C, twice that when mirrored ([`Self::mirror`]).
     pub fn descriptor_dim(&self) -> usize {
         self.head_dim() * if self.mirror { 2 } else { 1 }
@@ -422,7 +447,8 @@ impl NetConfig {
             let h = (p / 2.0).floor();
             self.heads as f64 * ((p + pose) * h + h + h * p + p)
         };
-        2.0 * conv + head(self.sat_size, 0.0) + head(self.ground_size, 4.0)
+        let ground_inputs = 4.0 + self.frame_inputs() as f64;
+        2.0 * conv + head(self.sat_size, 0.0) + head(self.ground_size, ground_inputs)
     }
 
     /// The most parameters a model may have: 1 GiB of f32, 2.7 times the

@@ -22,9 +22,9 @@
 //! config.ground_size = [32, 16];
 //! let model = Model::new(config, &device, 1).unwrap();
 //!
-//! // One satellite tile, one ground frame.
+//! // One satellite tile, one ground frame (a 90° view).
 //! let tile = model.satellite(Tensor::random([1, 3, 32, 32], Distribution::Normal(0.0, 1.0), &device));
-//! let frame = model.ground_frame(Tensor::random([1, 3, 32, 16], Distribution::Normal(0.0, 1.0), &device));
+//! let frame = model.ground_frame(Tensor::random([1, 3, 32, 16], Distribution::Normal(0.0, 1.0), &device), &[90.0]);
 //!
 //! // The shortcut and the full head agree on a particle's similarity.
 //! let scorer = FrameScorer::new(model.pose_basis(&frame));

@@ -82,6 +82,9 @@ pub struct GroundFrame {
     /// The mirror images' F, in the same order, when the model is mirrored
     /// (else empty).
     pub mirrored: Vec<Tensor<2>>,
+    /// Each image's FOV code ([`NetConfig::fov_code`]), its mirror
+    /// image's too: `None` for a model not told the FOV.
+    pub fov_codes: Vec<Option<f32>>,
 }
 
 const CONFIG_KEY: &str = "rewag.config";
@@ -119,8 +122,15 @@ impl Model {
         let net = Siamese {
             sat_backbone: ConvStack::new(&layers, conv_init, device, &mut rng),
             ground_backbone: ConvStack::new(&layers, conv_init, device, &mut rng),
-            sat_head: Safa::new(config.heads, ps, 0, device, &mut rng),
-            ground_head: Safa::new(config.heads, pg, config.pose.dim(), device, &mut rng),
+            sat_head: Safa::new(config.heads, ps, 0, 0, device, &mut rng),
+            ground_head: Safa::new(
+                config.heads,
+                pg,
+                config.frame_inputs(),
+                config.pose.dim(),
+                device,
+                &mut rng,
+            ),
         };
         Ok(Self {
             config,
@@ -135,7 +145,9 @@ impl Model {
     pub fn satellite(&self, images: Tensor<4>) -> Tensor<2> {
         let f = self.net.sat_backbone.forward(images);
         let [b, c, h, w] = f.dims();
-        self.net.sat_head.forward(f.reshape([b, c, h * w]), None)
+        self.net
+            .sat_head
+            .forward(f.reshape([b, c, h * w]), None, None)
     }
 
     /// Unit descriptors of satellite tiles of any size (resized to the
@@ -163,22 +175,40 @@ impl Model {
             .collect()
     }
 
-    /// Unit descriptors [B, K·C] of ground images [B, 3, H, W] at poses
-    /// [B, d] (ignored by a model without pose input).
-    pub fn ground(&self, images: Tensor<4>, poses: Option<Tensor<2>>) -> Tensor<2> {
+    /// Unit descriptors [B, K·C] of ground images [B, 3, H, W] of FOVs
+    /// `fovs_deg` (ignored by a model not told them) at poses [B, d]
+    /// (ignored by a model without pose input).
+    pub fn ground(
+        &self,
+        images: Tensor<4>,
+        fovs_deg: &[f64],
+        poses: Option<Tensor<2>>,
+    ) -> Tensor<2> {
         let f = self.net.ground_backbone.forward(images);
         let [b, c, h, w] = f.dims();
+        let fov = self.fov_tensor(fovs_deg);
         self.net
             .ground_head
-            .forward(f.reshape([b, c, h * w]), poses)
+            .forward(f.reshape([b, c, h * w]), fov, poses)
     }
 
-    /// The backbone pass of a view's images [B, 3, H, W] (the view, and its
-    /// central crop when the model crops: [`Self::view_frame`] makes them),
-    /// and of their mirror images in the same batch when the model is
-    /// mirrored.
-    pub fn ground_frame(&self, images: Tensor<4>) -> GroundFrame {
+    /// The FOV codes [B, 1] of views of FOVs `fovs_deg`, for a ground head
+    /// told them; `None` for one that is not.
+    pub fn fov_tensor(&self, fovs_deg: &[f64]) -> Option<Tensor<2>> {
+        let codes: Option<Vec<f32>> = fovs_deg.iter().map(|&f| self.config.fov_code(f)).collect();
+        codes
+            .filter(|_| self.config.fov_input)
+            .map(|c| Tensor::from_data(TensorData::new(c, [fovs_deg.len(), 1]), &self.device))
+    }
+
+    /// The backbone pass of a view's images [B, 3, H, W] of FOVs `fovs_deg`
+    /// (the view, and its central crop when the model crops:
+    /// [`Self::view_frame`] makes them), and of their mirror images in the
+    /// same batch when the model is mirrored.
+    pub fn ground_frame(&self, images: Tensor<4>, fovs_deg: &[f64]) -> GroundFrame {
         let n = images.dims()[0];
+        assert_eq!(fovs_deg.len(), n, "one FOV per image");
+        let fov_codes = fovs_deg.iter().map(|&f| self.config.fov_code(f)).collect();
         let images = if self.config.mirror {
             Tensor::cat(vec![images.clone(), images.flip([3])], 0)
         } else {
@@ -193,24 +223,32 @@ impl Model {
             .map(|t| t.reshape([c, h * w]))
             .collect();
         let mirrored = features.split_off(n);
-        GroundFrame { features, mirrored }
+        GroundFrame {
+            features,
+            mirrored,
+            fov_codes,
+        }
     }
 
-    /// The backbone pass of one view of any size: resized to the ground
-    /// input, with its central crop when the model crops (cut from the view
-    /// as given, so a large camera frame keeps its detail).
-    pub fn view_frame(&self, view: &image::RgbImage) -> GroundFrame {
+    /// The backbone pass of one view of any size and of horizontal FOV
+    /// `fov_deg`: resized to the ground input, with its central crop when
+    /// the model crops (cut from the view as given, so a large camera frame
+    /// keeps its detail; its FOV the narrower one of its width).
+    pub fn view_frame(&self, view: &image::RgbImage, fov_deg: f64) -> GroundFrame {
         let c = &self.config;
         let crop =
             (c.ground_crop > 0.0).then(|| crate::preprocess::central_crop(view, c.ground_crop));
         let mut views = vec![view];
-        views.extend(crop.as_ref());
-        self.ground_frame(crate::preprocess::batch(
-            &views,
-            c.ground_size,
-            c.normalization,
-            &self.device,
-        ))
+        let mut fovs = vec![fov_deg];
+        if let Some(crop) = &crop {
+            views.push(crop);
+            let half = (fov_deg.to_radians() / 2.0).tan() * c.ground_crop;
+            fovs.push(2.0 * half.atan().to_degrees());
+        }
+        self.ground_frame(
+            crate::preprocess::batch(&views, c.ground_size, c.normalization, &self.device),
+            &fovs,
+        )
     }
 
     /// The direct evaluation: the full SAFA head once per pose [N, d], the
@@ -222,7 +260,8 @@ impl Model {
         let summed = |features: &[Tensor<2>], poses: &Tensor<2>| {
             features
                 .iter()
-                .map(|f| head.descriptors_shared(f.clone(), poses.clone()))
+                .zip(&frame.fov_codes)
+                .map(|(f, &fov)| head.descriptors_shared(f.clone(), fov, poses.clone()))
                 .reduce(|a, b| a + b)
                 .expect("a frame has at least one image")
         };
@@ -250,7 +289,8 @@ impl Model {
         let summed = |features: &[Tensor<2>]| {
             features
                 .iter()
-                .map(|f| self.head_basis(f))
+                .zip(&frame.fov_codes)
+                .map(|(f, &fov)| self.head_basis(f, fov))
                 .reduce(|mut a, b| {
                     a.g0.iter_mut().zip(&b.g0).for_each(|(x, y)| *x += y);
                     a.g.iter_mut().zip(&b.g).for_each(|(x, y)| *x += y);
@@ -281,26 +321,34 @@ impl Model {
         }
     }
 
-    /// g0 and G of one backbone output F [C, P] through the ground head.
-    fn head_basis(&self, features: &Tensor<2>) -> PoseBasis {
+    /// g0 and G of one backbone output F [C, P] through the ground head,
+    /// with its FOV code when the head takes one.
+    fn head_basis(&self, features: &Tensor<2>, fov: Option<f32>) -> PoseBasis {
         let head = &self.net.ground_head;
         let [c, p] = features.dims();
         let [k, zin, h] = head.w1.val().dims();
-        let d = zin - p;
+        let frame = head.frame_dim;
+        let d = zin - p - frame;
         let f = flat(features.clone());
-        let (w1, b1, w2, b2) = (
-            flat(head.w1.val()),
-            flat(head.b1.val()),
-            flat(head.w2.val()),
-            flat(head.b2.val()),
-        );
-        let m: Vec<f64> = (0..p)
+        // z's inputs that are the same at every pose: m, then φ.
+        let mut m: Vec<f64> = (0..p)
             .map(|j| {
                 (0..c)
                     .map(|ch| f64::from(f[ch * p + j]))
                     .fold(f64::MIN, f64::max)
             })
             .collect();
+        let (w1, b1, w2, b2) = (
+            flat(head.w1.val()),
+            flat(head.b1.val()),
+            flat(head.w2.val()),
+            flat(head.b2.val()),
+        );
+        if frame > 0 {
+            let phi = fov.expect("a head told the FOV is given the frame's");
+            m.push(f64::from(phi));
+        }
+        let shared = p + frame;
         // Per head, the attention's constant part a0 (P) and its pose part A
         // (d × P); then g0 and G for all heads in one product F · [a0 | A]ᵀ.
         let cols = k * (1 + d);
@@ -311,7 +359,7 @@ impl Model {
             let hidden0: Vec<f64> = (0..h)
                 .map(|j| {
                     f64::from(b1[kk * h + j])
-                        + (0..p)
+                        + (0..shared)
                             .map(|i| m[i] * f64::from(w1k[i * h + j]))
                             .sum::<f64>()
                 })
@@ -324,7 +372,7 @@ impl Model {
                 basis[q * cols + kk * (1 + d)] = a0 as f32;
                 for r in 0..d {
                     let a = (0..h)
-                        .map(|j| f64::from(w1k[(p + r) * h + j]) * f64::from(w2k[j * p + q]))
+                        .map(|j| f64::from(w1k[(shared + r) * h + j]) * f64::from(w2k[j * p + q]))
                         .sum::<f64>();
                     basis[q * cols + kk * (1 + d) + 1 + r] = a as f32;
                 }

@@ -43,16 +43,16 @@ fn a_cropping_model_sums_the_views_and_its_centres_descriptors() {
     assert_eq!(t, plain.tile_descriptors(&[&tile]));
     let c = &plain.config;
     let head_out = |image: &RgbImage, u: [f32; 4]| {
-        let frame = plain.view_frame(image);
+        let frame = plain.view_frame(image, 90.0);
         let poses = plain.pose_tensor(&[u]);
         to_vec(
             plain
                 .net
                 .ground_head
-                .descriptors_shared(frame.features[0].clone(), poses),
+                .descriptors_shared(frame.features[0].clone(), None, poses),
         )
     };
-    let frame = cropping.view_frame(&view);
+    let frame = cropping.view_frame(&view, 90.0);
     assert_eq!((frame.features.len(), frame.mirrored.len()), (2, 0));
     let scorer = FrameScorer::new(cropping.pose_basis(&frame));
     let centre = preprocess::central_crop(&view, 0.6);
@@ -69,10 +69,25 @@ fn a_cropping_model_sums_the_views_and_its_centres_descriptors() {
         assert!((got - want).abs() < 1e-5, "{got} against {want} at {u:?}");
         // The same weights without the crop score otherwise, so the
         // equality above is the crop's doing.
-        let alone = FrameScorer::new(plain.pose_basis(&plain.view_frame(&view)));
+        let alone = FrameScorer::new(plain.pose_basis(&plain.view_frame(&view, 90.0)));
         let without = alone.similarity(&alone.tile(&t), u);
         assert!((got - without).abs() > 1e-4, "{got} against {without}");
     }
+}
+
+/// A model told the FOV gives a view's centre the centre's own, narrower
+/// FOV: 2·atan(r·tan(FOV/2)).
+#[test]
+fn a_crop_is_told_its_own_narrower_fov() {
+    let mut config = model(0.6).config;
+    config.fov_input = true;
+    let told = rewag_net::Model::new(config, &burn::tensor::Device::flex(), 3).unwrap();
+    let frame = told.view_frame(&textured(128, 64, 3), 90.0);
+    let centre = 2.0 * 0.6f64.atan().to_degrees(); // 61.9°
+    let want = [told.config.fov_code(90.0), told.config.fov_code(centre)];
+    assert_eq!(frame.fov_codes, want);
+    assert_eq!(want[0], Some(0.0));
+    assert!((want[1].unwrap() + 0.936).abs() < 1e-3, "{want:?}");
 }
 
 #[test]

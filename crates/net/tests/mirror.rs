@@ -20,7 +20,7 @@ fn model(mirror: bool) -> Model {
 
 /// The model's similarity of `view` to `tile` at pose u, through the shortcut.
 fn score(model: &Model, view: &RgbImage, tile: &RgbImage, u: [f32; 4]) -> f32 {
-    let scorer = FrameScorer::new(model.pose_basis(&model.view_frame(view)));
+    let scorer = FrameScorer::new(model.pose_basis(&model.view_frame(view, 90.0)));
     scorer.similarity(&scorer.tile(&model.tile_descriptors(&[tile])), u)
 }
 

@@ -19,17 +19,21 @@ fn shortcut_equals_direct_evaluation_at_10000_poses() {
     // Mirrored models too: two frames' bases end to end, the second's pose
     // mirrored (NetConfig::mirror); and models that sum a view's descriptor
     // with its central crop's (NetConfig::ground_crop), a frame of two
-    // images.
-    for (seed, pose, mirror, crop) in [
-        (1u64, PoseEncoding::Full, false, false),
-        (2, PoseEncoding::HeadingOnly, false, false),
-        (3, PoseEncoding::None, false, false),
-        (4, PoseEncoding::CameraFrame, false, false),
-        (5, PoseEncoding::Full, true, false),
-        (2, PoseEncoding::HeadingOnly, true, false),
-        (7, PoseEncoding::CameraFrame, true, false),
-        (8, PoseEncoding::Full, false, true),
-        (5, PoseEncoding::Full, true, true),
+    // images; and models whose ground head is told the FOV
+    // (NetConfig::fov_input), which joins g0.
+    for (seed, pose, mirror, crop, fov) in [
+        (1u64, PoseEncoding::Full, false, false, false),
+        (2, PoseEncoding::HeadingOnly, false, false, false),
+        (3, PoseEncoding::None, false, false, false),
+        (4, PoseEncoding::CameraFrame, false, false, false),
+        (5, PoseEncoding::Full, true, false, false),
+        (2, PoseEncoding::HeadingOnly, true, false, false),
+        (7, PoseEncoding::CameraFrame, true, false, false),
+        (8, PoseEncoding::Full, false, true, false),
+        (5, PoseEncoding::Full, true, true, false),
+        (1, PoseEncoding::Full, false, false, true),
+        (11, PoseEncoding::HeadingOnly, false, false, true),
+        (10, PoseEncoding::Full, true, true, true),
     ] {
         let mut config = NetConfig::small();
         config.sat_size = [64, 64];
@@ -37,11 +41,15 @@ fn shortcut_equals_direct_evaluation_at_10000_poses() {
         config.pose = pose;
         config.mirror = mirror;
         config.ground_crop = if crop { 0.8 } else { 0.0 };
+        config.fov_input = fov;
         let mut model = Model::new(config, &device, seed).unwrap();
         // Larger pose weights than SAFA's init, so the pose really matters.
         let [_, zin, _] = model.net.ground_head.w1.val().dims();
         let (_, p) = model.config.positions();
-        let scale: Vec<f32> = (0..zin).map(|r| if r < p { 1.0 } else { 300.0 }).collect();
+        let shared = p + model.config.frame_inputs();
+        let scale: Vec<f32> = (0..zin)
+            .map(|r| if r < shared { 1.0 } else { 300.0 })
+            .collect();
         let scale = Tensor::<1>::from_data(burn::tensor::TensorData::new(scale, [zin]), &device)
             .reshape([1, zin, 1]);
         model.net.ground_head.w1 =
@@ -57,7 +65,10 @@ fn shortcut_equals_direct_evaluation_at_10000_poses() {
         let dim = model.config.descriptor_dim();
         assert_eq!(tiles.len(), 12 * dim);
         let images = if crop { 2 } else { 1 };
-        let frame = model.ground_frame(noise([images, 3, 64, 32], 814, &device));
+        let frame = model.ground_frame(
+            noise([images, 3, 64, 32], 814, &device),
+            &[72.0, 59.8][..images],
+        );
         assert_eq!(frame.features.len(), images);
         let scorer = FrameScorer::new(model.pose_basis(&frame));
 
@@ -113,9 +124,10 @@ fn shortcut_equals_direct_evaluation_at_10000_poses() {
                 Headings::PerParticle(_) => "per-particle headings",
             };
             let which = format!(
-                "{which}{}{}",
+                "{which}{}{}{}",
                 if mirror { ", mirrored" } else { "" },
-                if crop { ", cropped" } else { "" }
+                if crop { ", cropped" } else { "" },
+                if fov { ", told the FOV" } else { "" }
             );
             eprintln!(
                 "{pose:?}, {which}: max |shortcut − direct| = {worst:e}, similarities in {spread:?}"
@@ -137,7 +149,7 @@ fn outside_particles_score_nan() {
     config.sat_size = [32, 32];
     config.ground_size = [32, 16];
     let model = Model::new(config, &device, 9).unwrap();
-    let frame = model.ground_frame(noise([1, 3, 32, 16], 328, &device));
+    let frame = model.ground_frame(noise([1, 3, 32, 16], 328, &device), &[90.0]);
     let scorer = FrameScorer::new(model.pose_basis(&frame));
     let dim = model.config.descriptor_dim();
     let tile = vec![1.0 / (dim as f32).sqrt(); dim];
@@ -156,4 +168,47 @@ fn outside_particles_score_nan() {
         &mut out,
     );
     assert!(out[0].is_finite() && out[1].is_nan() && out[2].is_nan());
+}
+
+/// A head told the FOV scores the same image differently as a 60° and as a
+/// 90° view (and the FOV reaches the shortcut's basis); one not told it
+/// scores both alike.
+#[test]
+fn a_head_told_the_fov_scores_a_view_by_it() {
+    let device = Device::flex();
+    for told in [false, true] {
+        let mut config = NetConfig::small();
+        config.sat_size = [32, 32];
+        config.ground_size = [32, 16];
+        config.fov_input = told;
+        let mut model = Model::new(config, &device, 4).unwrap();
+        // The rows after m (the FOV's, then the pose's) larger than SAFA's
+        // init, so that they matter.
+        let [_, zin, _] = model.net.ground_head.w1.val().dims();
+        let (_, p) = model.config.positions();
+        let scale: Vec<f32> = (0..zin).map(|r| if r < p { 1.0 } else { 300.0 }).collect();
+        let scale = Tensor::<1>::from_data(burn::tensor::TensorData::new(scale, [zin]), &device)
+            .reshape([1, zin, 1]);
+        let head = &mut model.net.ground_head;
+        head.w1 = burn::module::Param::from_tensor(head.w1.val() * scale);
+        let dim = model.config.descriptor_dim();
+        let tile = to_vec(model.satellite(noise([1, 3, 32, 32], 5, &device)));
+        assert_eq!(tile.len(), dim);
+        let images = noise([1, 3, 32, 16], 328, &device);
+        let score = |fov: f64| {
+            let scorer =
+                FrameScorer::new(model.pose_basis(&model.ground_frame(images.clone(), &[fov])));
+            scorer.similarity(
+                &scorer.tile(&tile),
+                PoseEncoding::Full.encode(0.4, 0.1, -0.2),
+            )
+        };
+        let (narrow, wide) = (score(60.0), score(90.0));
+        if told {
+            // Rounding moves a score by ~1e-7; the FOV here by ~2e-4.
+            assert!((narrow - wide).abs() > 5e-5, "{narrow} against {wide}");
+        } else {
+            assert_eq!(narrow, wide);
+        }
+    }
 }

@@ -33,6 +33,13 @@ impl Model {
     fn load(path: PathBuf) -> PyResult<Self> {
         let inner = rewag_net::Model::load(&path, None, &burn::tensor::Device::flex())
             .map_err(|e| PyOSError::new_err(format!("loading {}: {e}", path.display())))?;
+        if inner.config.fov_input {
+            // As a canvas: its frames would need their FOV.
+            return Err(PyOSError::new_err(format!(
+                "{}'s ground head is told each view's FOV, which the Python bindings do not take yet",
+                path.display()
+            )));
+        }
         if inner.config.ground_canvas_deg > 0.0 {
             // Its frames would need their FOV, which these calls do not take.
             return Err(PyOSError::new_err(format!(
@@ -205,9 +212,9 @@ impl Model {
 }
 
 /// One frame's backbone pass and the affine form g0 + G·u of its
-/// descriptor.
+/// descriptor (the FOV is unused: `Model.load` refuses models told it).
 fn pose_basis(m: &rewag_net::Model, image: &image::RgbImage) -> rewag_net::shortcut::PoseBasis {
-    m.pose_basis(&m.view_frame(image))
+    m.pose_basis(&m.view_frame(image, 90.0))
 }
 
 /// A tile database built by `rewag build-db` or `rewag.build_db`.

@@ -168,7 +168,8 @@ pub struct QueryScores {
     pub offset_span: f64,
 }
 
-/// Scores the view `img` (taken at `heading` in `truth`) against the unit
+/// Scores the view `frame` ([`Model::view_frame`]: the backbone pass of a
+/// view taken at `heading` in `truth`) against the unit
 /// descriptors `tiles` [tiles × turns × D] of `grid` ([`tile_descriptors`]),
 /// each tile in the turn nearest the heading (and the next, weighed, when
 /// the model blends turns: `NetConfig::turn_blend`) and at the best of the
@@ -177,7 +178,7 @@ pub fn score_query(
     model: &Model,
     grid: &TileGrid,
     tiles: &[f32],
-    img: &RgbImage,
+    frame: &rewag_net::GroundFrame,
     heading: f64,
     truth: TileLocation,
     offsets: &[f32],
@@ -197,7 +198,7 @@ pub fn score_query(
                 (turn.bin, up, if c.turn_blend { w } else { 1.0 })
             })
             .collect();
-    let scorer = FrameScorer::new(model.pose_basis(&model.view_frame(img)));
+    let scorer = FrameScorer::new(model.pose_basis(frame));
     let coefficients = |t: usize| -> Vec<TileCoefficients> {
         scored
             .iter()
@@ -312,7 +313,15 @@ pub fn recall_at(
             scores,
             at_truth,
             offset_span,
-        } = score_query(model, grid, tiles, &img, heading, truth, &offsets);
+        } = score_query(
+            model,
+            grid,
+            tiles,
+            &model.view_frame(&img, fov_deg),
+            heading,
+            truth,
+            &offsets,
+        );
         span += offset_span;
         let ti = grid.index(truth.tile).expect("inside");
         let top = scores.iter().copied().fold(at_truth, f32::max);

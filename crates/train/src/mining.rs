@@ -137,7 +137,8 @@ impl Pool {
         // Every view's affine descriptor against every pool tile at once
         // (the shortcut of DESIGN.md §3): ⟨g0, ŝ⟩, Gᵀŝ and the Gram matrix
         // of [g0 | G] that gives ‖g(u)‖.
-        let basis = view_basis(model, features.reshape([b, ch, h * w]));
+        let fovs: Vec<f64> = batch.iter().map(|(_, e)| e.fov_deg).collect();
+        let basis = view_basis(model, features.reshape([b, ch, h * w]), &fovs);
         let gram = values(basis.clone().matmul(basis.clone().swap_dims(1, 2)));
         let n = self.tiles.len();
         let dim = c.descriptor_dim();
@@ -293,7 +294,8 @@ mod tests {
             let (bin, u) = c.encode_pose(ex.heading, dx, dy);
             let up = ex.up.expect("binned");
             assert!((up - c.turn_ups()[bin]).abs() < 1e-12);
-            let scorer = FrameScorer::new(model.pose_basis(&model.view_frame(&ex.ground)));
+            let scorer =
+                FrameScorer::new(model.pose_basis(&model.view_frame(&ex.ground, ex.fov_deg)));
             let candidates: Vec<usize> = (0..pool.tiles.len())
                 .filter(|&j| {
                     let (pc, centre, _) = &pool.tiles[j];

@@ -13,8 +13,9 @@ use std::time::Instant;
 
 /// Each view's descriptor before normalization as an affine function of
 /// the pose, g(u) = g0 + G u (DESIGN.md §3): [B, 1 + d, D], the rows g0
-/// and then the columns of G, from backbone features [B, C, P].
-pub fn view_basis(model: &Model, features: Tensor<3>) -> Tensor<3> {
+/// and then the columns of G, from backbone features [B, C, P] of views of
+/// FOVs `fovs_deg` (which g0 holds, for a head told them).
+pub fn view_basis(model: &Model, features: Tensor<3>, fovs_deg: &[f64]) -> Tensor<3> {
     let device = &model.device;
     let head = &model.net.ground_head;
     let [b, _, p] = features.dims();
@@ -23,18 +24,23 @@ pub fn view_basis(model: &Model, features: Tensor<3>) -> Tensor<3> {
     let e = 1 + d;
     let heads = head.heads();
     let m = features.clone().max_dim(1).reshape([b, p]);
+    let fov = model.fov_tensor(fovs_deg);
     // Attention at the basis poses 0, e_1 … e_d of every view.
     let a = if d > 0 {
         let unit: Vec<f32> = (0..b * e)
             .flat_map(|row| (0..d).map(move |j| f32::from(u8::from(row % e == j + 1))))
             .collect();
-        let m = m.unsqueeze_dim::<3>(1).repeat_dim(1, e).reshape([b * e, p]);
+        let each = |t: Tensor<2>| {
+            let w = t.dims()[1];
+            t.unsqueeze_dim::<3>(1).repeat_dim(1, e).reshape([b * e, w])
+        };
         head.attention(
-            m,
+            each(m),
+            fov.map(each),
             Some(Tensor::from_data(TensorData::new(unit, [b * e, d]), device)),
         )
     } else {
-        head.attention(m, None)
+        head.attention(m, fov, None)
     }; // [B·e, K, P]
     let g = a
         .reshape([b, e * heads, p])
@@ -58,6 +64,7 @@ fn shortcut_scores(
     model: &Model,
     features: Tensor<3>,
     sat: Tensor<2>,
+    fovs_deg: &[f64],
     poses: &[[f32; 4]],
     targets: Vec<i64>,
 ) -> Tensor<2> {
@@ -67,7 +74,7 @@ fn shortcut_scores(
     let n = poses.len() / b;
     let d = model.config.pose.dim();
     let e = 1 + d;
-    let basis = view_basis(model, features); // [B, e, D]
+    let basis = view_basis(model, features, fovs_deg); // [B, e, D]
     let gram = basis.clone().matmul(basis.clone().swap_dims(1, 2)); // [B, e, e]
     let coef = basis
         .reshape([b * e, dim])
@@ -99,6 +106,7 @@ fn direct_scores(
     model: &Model,
     features: Tensor<3>,
     sat: Tensor<2>,
+    fovs_deg: &[f64],
     poses: &[[f32; 4]],
     targets: Vec<i64>,
 ) -> Tensor<2> {
@@ -107,10 +115,11 @@ fn direct_scores(
     let rows: Vec<Tensor<2>> = (0..b)
         .map(|i| {
             let f = features.clone().narrow(0, i, 1).reshape([ch, p]);
-            let g = model
-                .net
-                .ground_head
-                .forward_shared(f, model.pose_tensor(&poses[i * n..(i + 1) * n]));
+            let g = model.net.ground_head.forward_shared(
+                f,
+                model.config.fov_code(fovs_deg[i]),
+                model.pose_tensor(&poses[i * n..(i + 1) * n]),
+            );
             let idx = Tensor::<1, burn::tensor::Int>::from_data(
                 TensorData::new(targets[i * n..(i + 1) * n].to_vec(), [n]),
                 &model.device,
@@ -170,9 +179,10 @@ pub fn scores_of(
     let [_, ch, h, w] = features.dims();
     let features = features.reshape([b, ch, h * w]);
     let targets = plan.targets_in(b, images.semis);
+    let fovs: Vec<f64> = batch.iter().map(|e| e.fov_deg).collect();
     let s = match scoring {
-        Scoring::Shortcut => shortcut_scores(model, features, sat, &plan.poses, targets),
-        Scoring::Direct => direct_scores(model, features, sat, &plan.poses, targets),
+        Scoring::Shortcut => shortcut_scores(model, features, sat, &fovs, &plan.poses, targets),
+        Scoring::Direct => direct_scores(model, features, sat, &fovs, &plan.poses, targets),
     };
     plan.collect(s, images.semis, &model.device)
 }

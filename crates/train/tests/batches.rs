@@ -422,7 +422,7 @@ fn best_offset_negatives_take_the_best_cell() {
     let mut meaningful = 0;
     for (i, e) in batch.iter().enumerate() {
         let image = preprocess::batch(&[&e.ground], c.ground_size, c.normalization, &model.device);
-        let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image)));
+        let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image, &[e.fov_deg])));
         // Columns: the hard negative, then the other examples' positives.
         let tiles = std::iter::once(
             e.hard
@@ -562,7 +562,7 @@ fn anywhere_tiles_are_negatives_unless_they_contain_the_pose() {
     let c = &model.config;
     for (i, e) in batch.iter().enumerate() {
         let image = preprocess::batch(&[&e.ground], c.ground_size, c.normalization, &model.device);
-        let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image)));
+        let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image, &[e.fov_deg])));
         for (j, t) in anywhere.iter().enumerate() {
             let coef = scorer.tile(&model.tile_descriptors(&[&t.image]));
             let want = scorer.similarity(&coef, c.pose.encode(e.heading as f32, 0.0, 0.0));
@@ -603,7 +603,7 @@ fn heading_bins_turn_every_tile_of_an_example() {
     let pos = values(s.pos);
     for (i, e) in batch.iter().enumerate() {
         let image = preprocess::batch(&[&e.ground], c.ground_size, c.normalization, &model.device);
-        let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image)));
+        let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image, &[e.fov_deg])));
         let (_, u) = c.encode_pose(e.heading, e.positive_offset[0], e.positive_offset[1]);
         let want = scorer.similarity(&scorer.tile(&model.tile_descriptors(&[&e.positive])), u);
         assert!(
@@ -736,7 +736,7 @@ fn heading_bins_score_a_wrong_heading_against_its_own_turn() {
     for (i, e) in batch.iter().enumerate() {
         let t = e.turned.as_ref().unwrap();
         let image = preprocess::batch(&[&e.ground], c.ground_size, c.normalization, &model.device);
-        let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image)));
+        let scorer = FrameScorer::new(model.pose_basis(&model.ground_frame(image, &[e.fov_deg])));
         let (_, u) = c.encode_pose(t.heading, e.positive_offset[0], e.positive_offset[1]);
         let want = scorer.similarity(&scorer.tile(&model.tile_descriptors(&[&t.image])), u);
         let got = neg[i * m + m - 1];

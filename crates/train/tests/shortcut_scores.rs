@@ -1,7 +1,8 @@
 //! Training scores every pose through the exact shortcut (g(u) = g0 + G u,
 //! DESIGN.md §3) instead of a head pass per pose: the scores, the loss and
 //! its gradients equal the direct evaluation's to float rounding, for
-//! every pose encoding and every kind of negative; and leaving the
+//! every pose encoding and every kind of negative, the ground head told
+//! each view's FOV or not; and leaving the
 //! semi-positive tiles out of a loss that does not use them changes
 //! nothing but rounding.
 
@@ -41,9 +42,11 @@ fn batch() -> Batch {
         origin: None,
     })
     .unwrap();
+    // Views of several FOVs, so that a head told them sees them differ.
     let pairs = PairConfig {
         tile_px: 32,
         ground_size: [32, 16],
+        fov_range_deg: Some([60.0, 100.0]),
         ..PairConfig::default()
     };
     let mut rng = Pcg64Mcg::seed_from_u64(5);
@@ -59,10 +62,11 @@ fn batch() -> Batch {
 
 /// A tiny model whose head weights are large enough for the pose to
 /// matter (SAFA's initialization makes the attention nearly constant).
-fn model(pose: PoseEncoding, device: &Device) -> Model {
+fn model(pose: PoseEncoding, fov_input: bool, device: &Device) -> Model {
     let mut m = Model::new(
         NetConfig {
             pose,
+            fov_input,
             ..NetConfig::tiny()
         },
         device,
@@ -98,14 +102,16 @@ const ALL: Negatives = Negatives {
 #[test]
 fn shortcut_scores_equal_the_direct_head_at_every_pose() {
     let b = batch();
-    for pose in [
-        PoseEncoding::Full,
-        PoseEncoding::CameraFrame,
-        PoseEncoding::HeadingOnly,
-        PoseEncoding::None,
+    for (pose, fov) in [
+        (PoseEncoding::Full, false),
+        (PoseEncoding::CameraFrame, false),
+        (PoseEncoding::HeadingOnly, false),
+        (PoseEncoding::None, false),
+        (PoseEncoding::Full, true),
+        (PoseEncoding::None, true),
     ] {
         for negatives in [Negatives::default(), ALL] {
-            let m = model(pose, &Device::flex());
+            let m = model(pose, fov, &Device::flex());
             let short = scored(&m, &b, negatives, Scoring::Shortcut);
             let direct = scored(&m, &b, negatives, Scoring::Direct);
             let (sn, dn) = (values(short.neg), values(direct.neg));
@@ -116,7 +122,7 @@ fn shortcut_scores_equal_the_direct_head_at_every_pose() {
                 max_diff(&values(short.semi.unwrap()), &values(direct.semi.unwrap())),
                 max_diff(&sn, &dn),
             ];
-            eprintln!("{pose:?} {negatives:?}: max differences {diffs:?}, spread of negatives {spread:.3}");
+            eprintln!("{pose:?} (FOV told: {fov}) {negatives:?}: max differences {diffs:?}, spread of negatives {spread:.3}");
             assert!(spread > 0.05, "{pose:?}: the scores hardly vary ({spread})");
             assert!(
                 diffs.iter().all(|&d| d <= 1e-6),
@@ -192,23 +198,25 @@ impl burn::module::ModuleVisitor for Collect<'_> {
 fn shortcut_loss_and_gradients_equal_the_direct_ones() {
     let b = batch();
     let device = Device::flex().autodiff();
-    let m = model(PoseEncoding::Full, &device);
-    let triplet = Loss::Triplet {
-        alpha: 10.0,
-        semi_positives: false,
-    };
-    let (l_direct, g_direct) = loss_and_gradients(&m, &b, triplet, true, Scoring::Direct);
-    let (l_short, g_short) = loss_and_gradients(&m, &b, triplet, true, Scoring::Shortcut);
-    // Without the (unused) semi-positive tiles in the satellite batch.
-    let (l_lean, g_lean) = loss_and_gradients(&m, &b, triplet, false, Scoring::Shortcut);
-    let scale = g_direct.iter().fold(0.0f32, |a, g| a.max(g.abs()));
-    eprintln!(
-        "loss {l_direct} / {l_short} / {l_lean}; largest gradient {scale:.3e}, differences {:.2e} and {:.2e}",
-        max_diff(&g_direct, &g_short),
-        max_diff(&g_direct, &g_lean)
-    );
-    assert!(scale > 1e-4, "gradients vanish ({scale})");
-    assert!((l_direct - l_short).abs() <= 1e-5 && (l_direct - l_lean).abs() <= 1e-5);
-    assert!(max_diff(&g_direct, &g_short) <= 1e-5 * scale);
-    assert!(max_diff(&g_direct, &g_lean) <= 1e-5 * scale);
+    for fov in [false, true] {
+        let m = model(PoseEncoding::Full, fov, &device);
+        let triplet = Loss::Triplet {
+            alpha: 10.0,
+            semi_positives: false,
+        };
+        let (l_direct, g_direct) = loss_and_gradients(&m, &b, triplet, true, Scoring::Direct);
+        let (l_short, g_short) = loss_and_gradients(&m, &b, triplet, true, Scoring::Shortcut);
+        // Without the (unused) semi-positive tiles in the satellite batch.
+        let (l_lean, g_lean) = loss_and_gradients(&m, &b, triplet, false, Scoring::Shortcut);
+        let scale = g_direct.iter().fold(0.0f32, |a, g| a.max(g.abs()));
+        eprintln!(
+            "FOV told: {fov}: loss {l_direct} / {l_short} / {l_lean}; largest gradient {scale:.3e}, differences {:.2e} and {:.2e}",
+            max_diff(&g_direct, &g_short),
+            max_diff(&g_direct, &g_lean)
+        );
+        assert!(scale > 1e-4, "gradients vanish ({scale})");
+        assert!((l_direct - l_short).abs() <= 1e-5 && (l_direct - l_lean).abs() <= 1e-5);
+        assert!(max_diff(&g_direct, &g_short) <= 1e-5 * scale);
+        assert!(max_diff(&g_direct, &g_lean) <= 1e-5 * scale);
+    }
 }

@@ -109,3 +109,22 @@ fn a_ground_canvas_is_a_fov_and_left_out_when_off() {
         .unwrap()
         .contains("ground_canvas_deg"));
 }
+
+#[test]
+fn a_head_told_the_fov_codes_it_and_is_left_out_when_off() {
+    let told = NetConfig {
+        fov_input: true,
+        ..NetConfig::tiny()
+    };
+    assert_eq!(told.fov_code(90.0), Some(0.0));
+    assert_eq!(told.fov_code(60.0), Some(-1.0));
+    assert_eq!(NetConfig::tiny().fov_code(60.0), None);
+    // One more input row of the ground head's attention per head.
+    let (_, pg) = told.positions();
+    let more = told.parameters() - NetConfig::tiny().parameters();
+    assert_eq!(more, (told.heads * (pg / 2)) as f64);
+    assert!(!serde_json::to_string(&NetConfig::tiny())
+        .unwrap()
+        .contains("fov_input"));
+    assert!(serde_json::to_string(&told).unwrap().contains("fov_input"));
+}
