@@ -4,7 +4,8 @@
 //! gradient of light across the view, each drawn per view from the
 //! example's own generator (so a batch stays a function of its step).
 //! Fancy PCA ([`crate::fancy_pca`]) is the paper's
-//! colour shift; these change the light itself.
+//! colour shift; these change the light itself. One more transform hides
+//! parts of the view instead (`erase`, Sample4Geo's coarse dropout).
 
 use image::RgbImage;
 use rand::Rng;
@@ -35,6 +36,12 @@ pub struct Photometric {
     /// fingerprint.)
     #[serde(skip_serializing_if = "is_zero")]
     pub gradient: f64,
+    /// The chance that a view has 10–25 rectangles, each 10–20% of its
+    /// width and height, painted its mean colour (Sample4Geo's coarse
+    /// dropout), so that no few landmarks carry a match. (Left out of the
+    /// serialized config when 0, as `gradient`.)
+    #[serde(skip_serializing_if = "is_zero")]
+    pub erase: f64,
 }
 
 fn is_zero(x: &f64) -> bool {
@@ -56,6 +63,7 @@ impl Photometric {
             ("desaturate", self.desaturate),
             ("blur", self.blur),
             ("gradient", self.gradient),
+            ("erase", self.erase),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!(
@@ -63,11 +71,10 @@ impl Photometric {
                 ));
             }
         }
-        if self.desaturate > 1.0 {
-            return Err(format!(
-                "photometric.desaturate must be at most 1, got {}",
-                self.desaturate
-            ));
+        for (field, v) in [("desaturate", self.desaturate), ("erase", self.erase)] {
+            if v > 1.0 {
+                return Err(format!("photometric.{field} must be at most 1, got {v}"));
+            }
         }
         Ok(())
     }
@@ -141,7 +148,32 @@ pub fn augment(img: &RgbImage, p: &Photometric, rng: &mut impl Rng) -> RgbImage 
     if sigma > 0.05 {
         out = image::imageops::blur(&out, sigma as f32);
     }
+    // Drawn after everything else, so that recipes without it keep theirs.
+    if p.erase > 0.0 && rng.random_bool(p.erase) {
+        erase(&mut out, rng);
+    }
     out
+}
+
+/// Paints 10–25 rectangles of 10–20% of each side the image's mean colour.
+fn erase(img: &mut RgbImage, rng: &mut impl Rng) {
+    let (w, h) = img.dimensions();
+    let n = f64::from(w * h).max(1.0);
+    let mean: [u8; 3] = std::array::from_fn(|k| {
+        (img.pixels().map(|px| f64::from(px.0[k])).sum::<f64>() / n).round() as u8
+    });
+    for _ in 0..rng.random_range(10..=25) {
+        let side = |full: u32, rng: &mut dyn rand::RngCore| {
+            ((f64::from(full) * rng.random_range(0.1..0.2)).round() as u32).clamp(1, full)
+        };
+        let (rw, rh) = (side(w, rng), side(h, rng));
+        let (x0, y0) = (rng.random_range(0..=w - rw), rng.random_range(0..=h - rh));
+        for y in y0..y0 + rh {
+            for x in x0..x0 + rw {
+                img.put_pixel(x, y, image::Rgb(mean));
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -164,6 +196,7 @@ mod tests {
         desaturate: 0.6,
         blur: 1.5,
         gradient: 0.8,
+        erase: 0.5,
     };
 
     #[test]
@@ -234,6 +267,37 @@ mod tests {
         assert!(most > 100.0 && least < 30.0, "spans {least}…{most}");
     }
 
+    /// Erasing paints some rectangles the view's mean and leaves the rest;
+    /// at a chance of 1 every view is erased, at 0.3 about a third.
+    #[test]
+    fn erasing_hides_parts_of_some_views() {
+        let img = gradient();
+        let all = Photometric {
+            erase: 1.0,
+            ..Photometric::default()
+        };
+        let mut rng = Pcg64Mcg::seed_from_u64(6);
+        for _ in 0..20 {
+            let out = augment(&img, &all, &mut rng);
+            let changed = out
+                .pixels()
+                .zip(img.pixels())
+                .filter(|(a, b)| a != b)
+                .count();
+            let share = changed as f64 / f64::from(img.width() * img.height());
+            // 10–25 holes of 1–4% each, overlapping: 10% to 65% of the view.
+            assert!((0.08..0.7).contains(&share), "{share}");
+        }
+        let some = Photometric {
+            erase: 0.3,
+            ..Photometric::default()
+        };
+        let erased = (0..300)
+            .filter(|_| augment(&img, &some, &mut rng) != img)
+            .count();
+        assert!((60..120).contains(&erased), "{erased} of 300");
+    }
+
     #[test]
     fn nonsense_strengths_are_refused() {
         for bad in [
@@ -251,6 +315,10 @@ mod tests {
             },
             Photometric {
                 gradient: -0.5,
+                ..Photometric::default()
+            },
+            Photometric {
+                erase: 1.5,
                 ..Photometric::default()
             },
         ] {
