@@ -195,10 +195,11 @@ impl Model {
     /// The FOV codes [B, 1] of views of FOVs `fovs_deg`, for a ground head
     /// told them; `None` for one that is not.
     pub fn fov_tensor(&self, fovs_deg: &[f64]) -> Option<Tensor<2>> {
-        let codes: Option<Vec<f32>> = fovs_deg.iter().map(|&f| self.config.fov_code(f)).collect();
-        codes
-            .filter(|_| self.config.fov_input)
-            .map(|c| Tensor::from_data(TensorData::new(c, [fovs_deg.len(), 1]), &self.device))
+        self.config.fov_input.then(|| {
+            let codes = fovs_deg.iter().filter_map(|&f| self.config.fov_code(f));
+            let data = TensorData::new(codes.collect::<Vec<f32>>(), [fovs_deg.len(), 1]);
+            Tensor::from_data(data, &self.device)
+        })
     }
 
     /// The backbone pass of a view's images [B, 3, H, W] of FOVs `fovs_deg`

@@ -144,15 +144,7 @@ pub fn canvas(view: &RgbImage, fov_deg: f64, canvas_deg: f64) -> RgbImage {
         return view.clone();
     }
     let small = resize(view, cw, ch, FilterType::Triangle);
-    let n = f64::from(cw) * f64::from(ch);
-    let mut sum = [0.0f64; 3];
-    for px in small.pixels() {
-        for (s, &v) in sum.iter_mut().zip(&px.0) {
-            *s += f64::from(v);
-        }
-    }
-    let mean = sum.map(|s| (s / n).round() as u8);
-    let mut out = RgbImage::from_pixel(w, h, image::Rgb(mean));
+    let mut out = RgbImage::from_pixel(w, h, image::Rgb(mean_colour(&small)));
     replace(
         &mut out,
         &small,
@@ -160,6 +152,19 @@ pub fn canvas(view: &RgbImage, fov_deg: f64, canvas_deg: f64) -> RgbImage {
         i64::from((h - ch) / 2),
     );
     out
+}
+
+/// An image's mean colour, each channel rounded: what per-image
+/// normalization maps to 0, so a patch of it carries no signal.
+pub fn mean_colour(img: &RgbImage) -> [u8; 3] {
+    let n = f64::from(img.width()) * f64::from(img.height());
+    let mut sum = [0.0f64; 3];
+    for px in img.pixels() {
+        for (s, &v) in sum.iter_mut().zip(&px.0) {
+            *s += f64::from(v);
+        }
+    }
+    sum.map(|s| (s / n.max(1.0)).round() as u8)
 }
 
 /// The view as `config`'s ground branch takes it: on its canvas

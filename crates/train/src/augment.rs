@@ -158,10 +158,7 @@ pub fn augment(img: &RgbImage, p: &Photometric, rng: &mut impl Rng) -> RgbImage 
 /// Paints 10–25 rectangles of 10–20% of each side the image's mean colour.
 fn erase(img: &mut RgbImage, rng: &mut impl Rng) {
     let (w, h) = img.dimensions();
-    let n = f64::from(w * h).max(1.0);
-    let mean: [u8; 3] = std::array::from_fn(|k| {
-        (img.pixels().map(|px| f64::from(px.0[k])).sum::<f64>() / n).round() as u8
-    });
+    let mean = rewag_net::preprocess::mean_colour(img);
     for _ in 0..rng.random_range(10..=25) {
         let side = |full: u32, rng: &mut dyn rand::RngCore| {
             ((f64::from(full) * rng.random_range(0.1..0.2)).round() as u32).clamp(1, full)
