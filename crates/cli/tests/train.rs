@@ -194,3 +194,27 @@ fn a_mirrored_recipe_trains_the_plain_model_and_saves_it_mirrored() {
     mirrored.config.mirror = false;
     assert_eq!(mirrored.hash(), plain.hash(), "the weights differ");
 }
+
+#[test]
+fn bench_train_times_the_plain_step_of_a_mirrored_recipe() {
+    // The shipped recipe says `mirror` and `turn_blend`: the step `bench
+    // train` times is the one `train` takes, of the plain network.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "mirrored");
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("[net]\n", "[net]\nmirror = true\n");
+    std::fs::write(&cfg, text).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_rewag"))
+        .args(["bench", "train", "--config", cfg.to_str().unwrap()])
+        .args(["--steps", "1"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("batch 4"), "{stdout}");
+}

@@ -238,6 +238,17 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
+    /// The recipe as a run trains it: its network [`NetConfig::as_trained`]
+    /// (mirroring, the central crop and turn blending are how the saved
+    /// weights are used). Every step, mining pass and validation of a
+    /// run, and `rewag bench train`, see this recipe.
+    pub fn as_trained(&self) -> Self {
+        Self {
+            net: self.net.as_trained(),
+            ..self.clone()
+        }
+    }
+
     pub fn total_steps(&self) -> usize {
         (self.triplet_epochs + self.trinomial_epochs) * self.epoch_steps
     }

@@ -203,16 +203,8 @@ pub fn train(
     // used, not how they are trained (`NetConfig::as_trained`): the run sees
     // the plain model, the file says them.
     let usage = cfg.net.clone();
-    let plain_cfg;
-    let cfg = if usage != usage.as_trained() {
-        plain_cfg = TrainConfig {
-            net: usage.as_trained(),
-            ..cfg.clone()
-        };
-        &plain_cfg
-    } else {
-        cfg
-    };
+    let plain = cfg.as_trained();
+    let cfg = &plain;
     let tiling = cfg.check()?;
     let source = ExampleSource::open(cfg)?;
     let val = City::new(cfg.validation_city).map_err(|e| TrainError::Config(e.to_string()))?;

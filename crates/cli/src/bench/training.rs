@@ -103,7 +103,9 @@ pub fn run(a: TrainBenchArgs) -> Result<()> {
     if a.steps == 0 {
         bail!("--steps must be at least 1");
     }
-    let mut cfg = crate::train::load_config(&a.config)?;
+    // The step a run takes: of the plain network, whatever the file says
+    // of how its weights are used (`TrainConfig::as_trained`).
+    let mut cfg = crate::train::load_config(&a.config)?.as_trained();
     if let Some(b) = a.batch {
         if b < 2 {
             bail!("--batch must be at least 2 (in-batch negatives)");
