@@ -55,8 +55,14 @@ pub struct CalibrateArgs {
     /// the hash (rebuild the databases), though not the descriptors.
     #[arg(long, value_name = "BOOL")]
     blend_turns: Option<bool>,
+    /// Put each view through the tone curve v ↦ v^GAMMA first (0 turns it
+    /// off; default: as the file says; docs/experiments/tone-curve.md). As
+    /// --mirror, it changes the hash (rebuild the databases), though not
+    /// the tiles' descriptors.
+    #[arg(long, value_name = "GAMMA")]
+    gamma: Option<f64>,
     /// Store σ in the model file (its weights unchanged, and its hash too
-    /// unless --mirror, --crop or --blend-turns changes it, so its
+    /// unless --mirror, --crop, --blend-turns or --gamma changes it, so its
     /// databases stay valid); without
     /// it, only print.
     #[arg(long)]
@@ -76,6 +82,7 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
     config.mirror = a.mirror.unwrap_or(config.mirror);
     config.ground_crop = a.crop.unwrap_or(config.ground_crop);
     config.turn_blend = a.blend_turns.unwrap_or(config.turn_blend);
+    config.ground_gamma = a.gamma.unwrap_or(config.ground_gamma);
     config
         .validate()
         .map_err(|why| anyhow::anyhow!("{} as asked: {why}", a.model.display()))?;
@@ -130,10 +137,12 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
 /// 0.8, turns blended"; `None` for a plain model.
 fn usage(c: &rewag_net::NetConfig) -> Option<String> {
     let crop = format!("central crop {}", c.ground_crop);
+    let tone = format!("tone curve γ {}", c.ground_gamma);
     let used: Vec<&str> = [
         (c.mirror, "mirrored"),
         (c.ground_crop > 0.0, crop.as_str()),
         (c.turn_blend, "turns blended"),
+        (c.ground_gamma > 0.0, tone.as_str()),
     ]
     .into_iter()
     .filter_map(|(on, what)| on.then_some(what))

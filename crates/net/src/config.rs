@@ -213,6 +213,17 @@ pub struct NetConfig {
     /// without it keep their hash.)
     #[serde(default, skip_serializing_if = "is_false")]
     pub turn_blend: bool,
+    /// Test-time tone curve: 0, off; γ > 0: each view's values v in [0, 1]
+    /// become v^γ before the network sees it ([`crate::preprocess::tone`]).
+    /// γ < 1 lifts the dark parts, where a dusk frame's ground and shadowed
+    /// facades lie, and leaves bright ones nearly as they were
+    /// (docs/experiments/tone-curve.md). The tiles, the backbone passes and
+    /// the shortcut are as before (the hash changes, so a database must be
+    /// built again). How the weights are used, not how they are trained.
+    /// (Left out of the serialized config when 0, so that models without
+    /// it keep their hash.)
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub ground_gamma: f64,
     /// The ground head told the camera's FOV: its attention takes
     /// [`Self::fov_code`] beside the channel maximum m, so a head can
     /// look at other columns of a narrower view. The FOV is the same for
@@ -292,6 +303,7 @@ impl NetConfig {
             mirror: false,
             ground_crop: 0.0,
             turn_blend: false,
+            ground_gamma: 0.0,
             fov_input: false,
         }
     }
@@ -311,6 +323,7 @@ impl NetConfig {
             mirror: false,
             ground_crop: 0.0,
             turn_blend: false,
+            ground_gamma: 0.0,
             fov_input: false,
         }
     }
@@ -334,6 +347,7 @@ impl NetConfig {
             mirror: false,
             ground_crop: 0.0,
             turn_blend: false,
+            ground_gamma: 0.0,
             fov_input: false,
         }
     }
@@ -364,24 +378,27 @@ impl NetConfig {
 
     /// The architecture as it is trained: without the options that only say
     /// how trained weights are used ([`Self::mirror`], [`Self::ground_crop`],
-    /// [`Self::turn_blend`]). Training, mining and validation see this
-    /// model; the file it is saved to says the rest ([`Self::used_as`]).
+    /// [`Self::turn_blend`], [`Self::ground_gamma`]). Training, mining and
+    /// validation see this model; the file it is saved to says the rest
+    /// ([`Self::used_as`]).
     pub fn as_trained(&self) -> Self {
         Self {
             mirror: false,
             ground_crop: 0.0,
             turn_blend: false,
+            ground_gamma: 0.0,
             ..self.clone()
         }
     }
 
-    /// This architecture, used as `usage` says: its mirror, central crop
-    /// and turn blending.
+    /// This architecture, used as `usage` says: its mirror, central crop,
+    /// turn blending and tone curve.
     pub fn used_as(&self, usage: &Self) -> Self {
         Self {
             mirror: usage.mirror,
             ground_crop: usage.ground_crop,
             turn_blend: usage.turn_blend,
+            ground_gamma: usage.ground_gamma,
             ..self.clone()
         }
     }
@@ -524,6 +541,12 @@ impl NetConfig {
         if r > 0.0 && c > 0.0 {
             return Err(format!(
                 "ground_crop {r} with ground_canvas_deg {c}: a canvas's centre is not a narrower view"
+            ));
+        }
+        let g = self.ground_gamma;
+        if !(g.is_finite() && (0.0..=4.0).contains(&g)) {
+            return Err(format!(
+                "ground_gamma {g}: 0 (off) or the tone curve's exponent, in (0, 4]"
             ));
         }
         if self.turn_blend && self.heading_bins < 2 {

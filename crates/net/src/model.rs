@@ -232,11 +232,14 @@ impl Model {
     }
 
     /// The backbone pass of one view of any size and of horizontal FOV
-    /// `fov_deg`: resized to the ground input, with its central crop when
-    /// the model crops (cut from the view as given, so a large camera frame
-    /// keeps its detail; its FOV the narrower one of its width).
+    /// `fov_deg`: through the model's tone curve when it has one, resized
+    /// to the ground input, with its central crop when the model crops
+    /// (cut from the view as given, so a large camera frame keeps its
+    /// detail; its FOV the narrower one of its width).
     pub fn view_frame(&self, view: &image::RgbImage, fov_deg: f64) -> GroundFrame {
         let c = &self.config;
+        let toned = (c.ground_gamma > 0.0).then(|| crate::preprocess::tone(view, c.ground_gamma));
+        let view = toned.as_ref().unwrap_or(view);
         let crop =
             (c.ground_crop > 0.0).then(|| crate::preprocess::central_crop(view, c.ground_crop));
         let mut views = vec![view];

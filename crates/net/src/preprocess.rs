@@ -177,6 +177,23 @@ pub fn ground_view(view: RgbImage, fov_deg: f64, config: &NetConfig) -> RgbImage
     }
 }
 
+/// `view` through the tone curve v ↦ v^γ (v in [0, 1], each channel, to
+/// the nearest level): [`crate::NetConfig::ground_gamma`].
+pub fn tone(view: &RgbImage, gamma: f64) -> RgbImage {
+    let levels: [u8; 256] = std::array::from_fn(|v| {
+        ((v as f64 / 255.0).powf(gamma) * 255.0)
+            .round()
+            .clamp(0.0, 255.0) as u8
+    });
+    let mut out = view.clone();
+    for px in out.pixels_mut() {
+        for c in px.0.iter_mut() {
+            *c = levels[usize::from(*c)];
+        }
+    }
+    out
+}
+
 /// The central `fraction` × `fraction` of a view (each side rounded, at
 /// least one pixel): the pinhole view of the same camera with its FOV's
 /// half-tangent times `fraction` ([`crate::NetConfig::ground_crop`]).

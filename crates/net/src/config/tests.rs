@@ -40,10 +40,12 @@ fn training_sees_the_architecture_without_how_it_is_used() {
         mirror: true,
         ground_crop: 0.8,
         turn_blend: true,
+        ground_gamma: 0.5,
         ..NetConfig::small()
     };
     let trained = used.as_trained();
     assert!(!trained.mirror && trained.ground_crop == 0.0 && !trained.turn_blend);
+    assert_eq!(trained.ground_gamma, 0.0);
     assert_eq!(trained.heading_bins, 16);
     assert_eq!(trained.used_as(&used), used);
     // A plain model is trained as it is used.
