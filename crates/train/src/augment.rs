@@ -2,7 +2,8 @@
 //! trained on bright light meets overcast and dusk frames it never saw:
 //! brightness, contrast, gamma, colour temperature, saturation, blur and a
 //! gradient of light across the view, each drawn per view from the
-//! example's own generator (so a batch stays a function of its step).
+//! example's own generator (so a batch stays a function of its step), and
+//! shadows cast across it.
 //! Fancy PCA ([`crate::fancy_pca`]) is the paper's
 //! colour shift; these change the light itself. One more transform hides
 //! parts of the view instead (`erase`, Sample4Geo's coarse dropout).
@@ -42,6 +43,15 @@ pub struct Photometric {
     /// serialized config when 0, as `gradient`.)
     #[serde(skip_serializing_if = "is_zero")]
     pub erase: f64,
+    /// The chance that a view has 1–3 shadows cast across it: convex
+    /// quadrilaterals, corners anywhere within a quarter of the view beyond
+    /// its edges, each darkening the scene ×U(0.35, 0.75) before the other
+    /// transforms (overlaps darken more). A low sun's long shadows cross
+    /// the road and the facades in shapes that a change of the whole
+    /// view's light, or one gradient across it, does not make. (Left out
+    /// of the serialized config when 0, as `gradient`.)
+    #[serde(skip_serializing_if = "is_zero")]
+    pub shadow: f64,
 }
 
 fn is_zero(x: &f64) -> bool {
@@ -64,6 +74,7 @@ impl Photometric {
             ("blur", self.blur),
             ("gradient", self.gradient),
             ("erase", self.erase),
+            ("shadow", self.shadow),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!(
@@ -71,7 +82,11 @@ impl Photometric {
                 ));
             }
         }
-        for (field, v) in [("desaturate", self.desaturate), ("erase", self.erase)] {
+        for (field, v) in [
+            ("desaturate", self.desaturate),
+            ("erase", self.erase),
+            ("shadow", self.shadow),
+        ] {
             if v > 1.0 {
                 return Err(format!("photometric.{field} must be at most 1, got {v}"));
             }
@@ -121,6 +136,9 @@ pub fn augment(img: &RgbImage, p: &Photometric, rng: &mut impl Rng) -> RgbImage 
             g * theta.sin() * 2.0 / h.max(1.0),
         ]
     });
+    // Drawn after the ramp, so that recipes without shadows keep their
+    // draws; cast on the scene, before its light is changed.
+    let shade = (p.shadow > 0.0 && rng.random_bool(p.shadow)).then(|| shadows(w, h, rng));
     let n = f64::from(img.width() * img.height()).max(1.0);
     let mean: f64 = img
         .pixels()
@@ -135,8 +153,11 @@ pub fn augment(img: &RgbImage, p: &Photometric, rng: &mut impl Rng) -> RgbImage 
             let (fx, fy) = (f64::from(x) + 0.5, f64::from(y) + 0.5);
             (rx * (fx - w / 2.0) + ry * (fy - h / 2.0)).exp()
         });
+        let shaded = shade
+            .as_ref()
+            .map_or(1.0, |s| s[(y * img.width() + x) as usize]);
         let c: [f64; 3] = std::array::from_fn(|k| {
-            let v = f64::from(px.0[k]) / 255.0;
+            let v = f64::from(px.0[k]) / 255.0 * shaded;
             let v = ((v - mean) * contrast + mean).clamp(0.0, 1.0);
             (v.powf(gamma) * gain * light * tint[k]).clamp(0.0, 1.0)
         });
@@ -153,6 +174,63 @@ pub fn augment(img: &RgbImage, p: &Photometric, rng: &mut impl Rng) -> RgbImage 
         erase(&mut out, rng);
     }
     out
+}
+
+/// The light left at each pixel (row-major, `w` × `h`) under 1–3 shadows
+/// ([`Photometric::shadow`]).
+fn shadows(w: f64, h: f64, rng: &mut impl Rng) -> Vec<f64> {
+    let (wi, hi) = (w as usize, h as usize);
+    let mut light = vec![1.0; wi * hi];
+    for _ in 0..rng.random_range(1..=3) {
+        let dark = rng.random_range(0.35..0.75);
+        let mut corners: [[f64; 2]; 4] = std::array::from_fn(|_| {
+            [
+                rng.random_range(-0.25..1.25) * w,
+                rng.random_range(-0.25..1.25) * h,
+            ]
+        });
+        // Ordered about their centroid: a simple polygon, then its hull.
+        let (cx, cy) = (
+            corners.iter().map(|c| c[0]).sum::<f64>() / 4.0,
+            corners.iter().map(|c| c[1]).sum::<f64>() / 4.0,
+        );
+        corners.sort_by(|a, b| {
+            (a[1] - cy)
+                .atan2(a[0] - cx)
+                .total_cmp(&(b[1] - cy).atan2(b[0] - cx))
+        });
+        let hull = convex_hull(&corners);
+        for (i, l) in light.iter_mut().enumerate() {
+            let p = [(i % wi) as f64 + 0.5, (i / wi) as f64 + 0.5];
+            let sides: Vec<f64> = (0..hull.len())
+                .map(|k| cross(hull[k], hull[(k + 1) % hull.len()], p))
+                .collect();
+            if sides.iter().all(|&v| v >= 0.0) || sides.iter().all(|&v| v <= 0.0) {
+                *l *= dark;
+            }
+        }
+    }
+    light
+}
+
+/// (b − a) × (p − a): which side of the line a → b the point p is on.
+fn cross(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
+    (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
+}
+
+/// The convex hull of four corners ordered by angle about their centroid
+/// (a simple quadrilateral): all four, or, when one lies inside the
+/// triangle of the other three, that triangle.
+fn convex_hull(corners: &[[f64; 2]; 4]) -> Vec<[f64; 2]> {
+    (0..4)
+        .filter(|&i| {
+            let [a, b, c] = [1, 2, 3].map(|k| corners[(i + k) % 4]);
+            let p = corners[i];
+            let s = [cross(a, b, p), cross(b, c, p), cross(c, a, p)];
+            !(s.iter().all(|&v| v > 0.0) || s.iter().all(|&v| v < 0.0))
+        })
+        .map(|i| corners[i])
+        .collect()
 }
 
 /// Paints 10–25 rectangles of 10–20% of each side the image's mean colour.
@@ -194,6 +272,7 @@ mod tests {
         blur: 1.5,
         gradient: 0.8,
         erase: 0.5,
+        shadow: 0.5,
     };
 
     #[test]
@@ -295,6 +374,54 @@ mod tests {
         assert!((60..120).contains(&erased), "{erased} of 300");
     }
 
+    /// A shadowed view is darker where the shadows fall and unchanged
+    /// elsewhere, never brighter; at a chance of 0.3 about a third of the
+    /// views have shadows.
+    #[test]
+    fn shadows_darken_parts_of_some_views() {
+        let img = RgbImage::from_pixel(64, 32, image::Rgb([200, 200, 200]));
+        let all = Photometric {
+            shadow: 1.0,
+            ..Photometric::default()
+        };
+        let mut rng = Pcg64Mcg::seed_from_u64(8);
+        let mut shares = Vec::new();
+        for _ in 0..50 {
+            let out = augment(&img, &all, &mut rng);
+            let levels: Vec<u8> = out.pixels().map(|px| px.0[0]).collect();
+            assert!(levels.iter().all(|&v| v <= 200));
+            // One shadow leaves at most ×0.75; three at least ×0.35³.
+            let dark = levels.iter().filter(|&&v| v < 200).count();
+            assert!(levels.iter().all(|&v| v == 200 || (8..=151).contains(&v)));
+            shares.push(dark as f64 / levels.len() as f64);
+        }
+        // Some views are mostly shadowed, some barely; on average a good
+        // part of the view is.
+        let mean = shares.iter().sum::<f64>() / shares.len() as f64;
+        let most = shares.iter().cloned().fold(0.0, f64::max);
+        let least = shares.iter().cloned().fold(1.0, f64::min);
+        assert!((0.2..0.8).contains(&mean), "mean share {mean}");
+        assert!(most > 0.6 && least < 0.2, "shares {least}…{most}");
+        let some = Photometric {
+            shadow: 0.3,
+            ..Photometric::default()
+        };
+        let shadowed = (0..300)
+            .filter(|_| augment(&img, &some, &mut rng) != img)
+            .count();
+        assert!((60..120).contains(&shadowed), "{shadowed} of 300");
+    }
+
+    /// The hull of a convex quadrilateral is all of it; of a concave one,
+    /// the triangle of its outer corners.
+    #[test]
+    fn a_concave_corner_leaves_the_hull() {
+        let square = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        assert_eq!(convex_hull(&square).len(), 4);
+        let dart = [[0.0, 0.0], [4.0, 0.0], [1.0, 1.0], [0.0, 4.0]];
+        assert_eq!(convex_hull(&dart), vec![[0.0, 0.0], [4.0, 0.0], [0.0, 4.0]]);
+    }
+
     #[test]
     fn nonsense_strengths_are_refused() {
         for bad in [
@@ -316,6 +443,10 @@ mod tests {
             },
             Photometric {
                 erase: 1.5,
+                ..Photometric::default()
+            },
+            Photometric {
+                shadow: -0.1,
                 ..Photometric::default()
             },
         ] {
