@@ -5,7 +5,7 @@
 use crate::config::TrainConfig;
 use crate::pairs::{anywhere_tile, road_position, tile, tile_up, Example};
 use crate::sampling::seeded;
-use crate::step::view_basis;
+use crate::step::ground_basis;
 use burn::tensor::{Tensor, TensorData};
 use image::RgbImage;
 use rand::Rng;
@@ -123,22 +123,33 @@ impl Pool {
         rng: &mut impl Rng,
     ) {
         let c = &model.config;
-        let t = cfg.pairs.tile_side;
         let grounds: Vec<&RgbImage> = batch.iter().map(|(_, e)| &e.ground).collect();
-        let features = model.net.ground_backbone.forward(preprocess::batch(
-            &grounds,
-            c.ground_size,
-            c.normalization,
-            &model.device,
-        ));
-        let [b, ch, h, w] = features.dims();
+        let views = preprocess::batch(&grounds, c.ground_size, c.normalization, &model.device);
+        let fovs: Vec<f64> = batch.iter().map(|(_, e)| e.fov_deg).collect();
+        let basis = ground_basis(model, views, &fovs);
+        self.mine_with(model, basis, cities, batch, cfg, rng);
+    }
+
+    /// [`mine`](Self::mine) with the batch's views already through
+    /// `model`'s ground branch ([`ground_basis`]: [B, 1 + d, D], on
+    /// `model`'s device), as the training step has them.
+    pub fn mine_with(
+        &self,
+        model: &Model,
+        basis: Tensor<3>,
+        cities: &[City],
+        batch: &mut [(usize, Example)],
+        cfg: &TrainConfig,
+        rng: &mut impl Rng,
+    ) {
+        let c = &model.config;
+        let t = cfg.pairs.tile_side;
+        let [b, e, _] = basis.dims();
         let d = c.pose.dim();
-        let e = 1 + d;
+        assert_eq!((b, e), (batch.len(), 1 + d), "one basis per example");
         // Every view's affine descriptor against every pool tile at once
         // (the shortcut of DESIGN.md §3): ⟨g0, ŝ⟩, Gᵀŝ and the Gram matrix
         // of [g0 | G] that gives ‖g(u)‖.
-        let fovs: Vec<f64> = batch.iter().map(|(_, e)| e.fov_deg).collect();
-        let basis = view_basis(model, features.reshape([b, ch, h * w]), &fovs);
         let gram = values(basis.clone().matmul(basis.clone().swap_dims(1, 2)));
         let n = self.tiles.len();
         let dim = c.descriptor_dim();
@@ -231,7 +242,9 @@ mod tests {
     use crate::config::TrainConfig;
     use crate::sampling::{seeded, StepInput};
     use crate::trainer::ExampleSource;
+    use burn::tensor::Tensor;
     use rand::Rng;
+    use rewag_net::preprocess;
 
     /// A small recipe of a tiny 4-bin model, 6 examples, a pool of 24.
     fn binned_recipe() -> TrainConfig {
@@ -329,6 +342,55 @@ mod tests {
         assert!(
             differs > 0,
             "north-up scores pick the same tiles: the test shows nothing"
+        );
+    }
+
+    /// Mining from the training step's own ground pass (the model on the
+    /// autodiff tape, its values moved to the plain copy) takes the
+    /// negatives mining's own pass through the plain copy takes.
+    #[test]
+    fn mining_from_the_steps_ground_pass_takes_the_same_negatives() {
+        let cfg = TrainConfig {
+            mining_turns: true,
+            ..binned_recipe()
+        };
+        let taped =
+            rewag_net::Model::new(cfg.net.clone(), &burn::tensor::Device::flex().autodiff(), 1)
+                .unwrap();
+        let plain = crate::trainer::inference_copy(&taped);
+        let source = ExampleSource::open(&cfg).unwrap();
+        let ExampleSource::Cities(cities) = &source else {
+            unreachable!("synthetic recipe")
+        };
+        let pool = Pool::draw(&plain, cities, &cfg, 0);
+        let input = StepInput::render(&cfg, &source, 2).unwrap();
+        let mut own = input.batch.clone();
+        pool.mine(&plain, cities, &mut own, &cfg, &mut seeded(1, 3, 2));
+        let c = &taped.config;
+        let grounds: Vec<_> = input.batch.iter().map(|(_, e)| &e.ground).collect();
+        let fovs: Vec<f64> = input.batch.iter().map(|(_, e)| e.fov_deg).collect();
+        let views = preprocess::batch(&grounds, c.ground_size, c.normalization, &taped.device);
+        let basis = super::ground_basis(&taped, views, &fovs);
+        let values = Tensor::<3>::from_data(basis.into_data(), &plain.device);
+        let mut reused = input.batch.clone();
+        pool.mine_with(
+            &plain,
+            values,
+            cities,
+            &mut reused,
+            &cfg,
+            &mut seeded(1, 3, 2),
+        );
+        let first: Vec<_> = input.batch.iter().map(|(_, e)| e.hard.clone()).collect();
+        let mut changed = 0;
+        for (((_, a), (_, b)), drawn) in own.iter().zip(&reused).zip(&first) {
+            assert!(a.hard.is_some());
+            assert_eq!(a.hard, b.hard, "the same mined negative");
+            changed += usize::from(&a.hard != drawn);
+        }
+        assert!(
+            changed > 0,
+            "mining changed no negative: the test shows nothing"
         );
     }
 

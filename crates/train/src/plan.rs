@@ -107,6 +107,20 @@ impl BatchImages {
     pub fn new(model: &Model, batch: &[Example], anywhere: &[AnywhereTile], semis: bool) -> Self {
         let c = &model.config;
         let grounds: Vec<_> = batch.iter().map(|e| &e.ground).collect();
+        Self {
+            tiles: Self::tile_input(model, batch, anywhere, semis),
+            grounds: preprocess::batch(&grounds, c.ground_size, c.normalization, &model.device),
+            semis,
+        }
+    }
+
+    /// The batch's tiles as network input, in [`Plan`]'s layout.
+    pub fn tile_input(
+        model: &Model,
+        batch: &[Example],
+        anywhere: &[AnywhereTile],
+        semis: bool,
+    ) -> Tensor<4> {
         let tiles: Vec<_> = batch
             .iter()
             .map(|e| &e.positive)
@@ -123,11 +137,7 @@ impl BatchImages {
             .chain(anywhere.iter().map(|t| &t.image))
             .chain(turned_tiles(batch).into_iter().flatten())
             .collect();
-        Self {
-            tiles: preprocess::tiles(&tiles, c, &model.device),
-            grounds: preprocess::batch(&grounds, c.ground_size, c.normalization, &model.device),
-            semis,
-        }
+        preprocess::tiles(&tiles, &model.config, &model.device)
     }
 }
 

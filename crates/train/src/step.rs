@@ -54,6 +54,15 @@ pub fn view_basis(model: &Model, features: Tensor<3>, fovs_deg: &[f64]) -> Tenso
     }
 }
 
+/// A batch's views [B, 3, H, W] (network input) through the ground
+/// backbone and [`view_basis`]: what both mining and the loss score a view
+/// by, so that one pass can serve both ([`optimize`]'s `basis`).
+pub fn ground_basis(model: &Model, grounds: Tensor<4>, fovs_deg: &[f64]) -> Tensor<3> {
+    let features = model.net.ground_backbone.forward(grounds);
+    let [b, ch, h, w] = features.dims();
+    view_basis(model, features.reshape([b, ch, h * w]), fovs_deg)
+}
+
 /// Scores every view at each of its planned poses through the exact
 /// shortcut (DESIGN.md §3): the ground head is affine in the pose u, so a
 /// view's descriptor before normalization is g0 + G u, and its score
@@ -62,19 +71,17 @@ pub fn view_basis(model: &Model, features: Tensor<3>, fovs_deg: &[f64]) -> Tenso
 /// the batch's tiles replace a head pass per pose (2 + (B + A)·k of them).
 fn shortcut_scores(
     model: &Model,
-    features: Tensor<3>,
+    basis: Tensor<3>,
     sat: Tensor<2>,
-    fovs_deg: &[f64],
     poses: &[[f32; 4]],
     targets: Vec<i64>,
 ) -> Tensor<2> {
     let device = &model.device;
-    let [b, _, _] = features.dims();
+    let [b, _, _] = basis.dims(); // [B, e, D]: ground_basis
     let [t, dim] = sat.dims();
     let n = poses.len() / b;
     let d = model.config.pose.dim();
     let e = 1 + d;
-    let basis = view_basis(model, features, fovs_deg); // [B, e, D]
     let gram = basis.clone().matmul(basis.clone().swap_dims(1, 2)); // [B, e, e]
     let coef = basis
         .reshape([b * e, dim])
@@ -172,6 +179,20 @@ pub fn scores_of(
     scoring: Scoring,
     rng: &mut impl Rng,
 ) -> BatchScores {
+    let fovs: Vec<f64> = batch.iter().map(|e| e.fov_deg).collect();
+    if scoring == Scoring::Shortcut {
+        let basis = ground_basis(model, images.grounds, &fovs);
+        return basis_scores(
+            model,
+            basis,
+            images.tiles,
+            images.semis,
+            batch,
+            anywhere,
+            negatives,
+            rng,
+        );
+    }
     let b = batch.len();
     let plan = Plan::new(model, batch, anywhere, negatives, rng);
     let sat = model.satellite(images.tiles); // [(2 or 3)·B + A, D]
@@ -179,12 +200,28 @@ pub fn scores_of(
     let [_, ch, h, w] = features.dims();
     let features = features.reshape([b, ch, h * w]);
     let targets = plan.targets_in(b, images.semis);
-    let fovs: Vec<f64> = batch.iter().map(|e| e.fov_deg).collect();
-    let s = match scoring {
-        Scoring::Shortcut => shortcut_scores(model, features, sat, &fovs, &plan.poses, targets),
-        Scoring::Direct => direct_scores(model, features, sat, &fovs, &plan.poses, targets),
-    };
+    let s = direct_scores(model, features, sat, &fovs, &plan.poses, targets);
     plan.collect(s, images.semis, &model.device)
+}
+
+/// [`BatchScores`] through the shortcut, of views already through the
+/// ground branch ([`ground_basis`]) and tiles already network input.
+#[allow(clippy::too_many_arguments)]
+fn basis_scores(
+    model: &Model,
+    basis: Tensor<3>,
+    tiles: Tensor<4>,
+    semis: bool,
+    batch: &[Example],
+    anywhere: &[AnywhereTile],
+    negatives: Negatives,
+    rng: &mut impl Rng,
+) -> BatchScores {
+    let plan = Plan::new(model, batch, anywhere, negatives, rng);
+    let sat = model.satellite(tiles); // [(2 or 3)·B + A, D]
+    let targets = plan.targets_in(batch.len(), semis);
+    let s = shortcut_scores(model, basis, sat, &plan.poses, targets);
+    plan.collect(s, semis, &model.device)
 }
 
 /// The batch loss.
@@ -280,11 +317,14 @@ pub fn forward_flops(config: &NetConfig, b: usize, a: usize, semis: bool) -> f64
 /// timed where it happens: [`crate::sampling::StepInput`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StepTimes {
-    /// Choosing each example's hard negative from the pool.
+    /// Choosing each example's hard negative from the pool, the views'
+    /// pass through the ground branch included, which the forward then
+    /// reuses (`trainer::train_step`).
     pub mining: f64,
     /// Images to normalized input tensors.
     pub tensors: f64,
-    /// Both branches, the scores and the loss.
+    /// Both branches (the satellite one alone when mining made the ground
+    /// pass), the scores and the loss.
     pub forward: f64,
     /// The gradients.
     pub backward: f64,
@@ -294,6 +334,8 @@ pub struct StepTimes {
 
 /// One optimization step on a batch: forward, backward and Adam at
 /// learning rate `lr`. Returns the updated model and the batch's loss.
+/// `basis`: the batch's views already through this model's ground branch
+/// ([`ground_basis`], on its tape), when mining has run that pass.
 #[allow(clippy::too_many_arguments)]
 pub fn optimize(
     mut model: Model,
@@ -304,6 +346,7 @@ pub fn optimize(
     which: Loss,
     negatives: Negatives,
     temperature: &mut Temperature,
+    basis: Option<Tensor<3>>,
     rng: &mut impl Rng,
     times: &mut StepTimes,
 ) -> (Model, f32) {
@@ -313,17 +356,20 @@ pub fn optimize(
         *slot += (now - clock).as_secs_f64();
         clock = now;
     };
-    let images = BatchImages::new(&model, batch, anywhere, which.uses_semis());
-    lap(&mut times.tensors);
-    let s = scores_of(
-        &model,
-        images,
-        batch,
-        anywhere,
-        negatives,
-        Scoring::Shortcut,
-        rng,
-    );
+    let semis = which.uses_semis();
+    let s = match basis {
+        Some(basis) => {
+            let tiles = BatchImages::tile_input(&model, batch, anywhere, semis);
+            lap(&mut times.tensors);
+            basis_scores(&model, basis, tiles, semis, batch, anywhere, negatives, rng)
+        }
+        None => {
+            let images = BatchImages::new(&model, batch, anywhere, semis);
+            lap(&mut times.tensors);
+            let (b, a) = (batch, anywhere);
+            scores_of(&model, images, b, a, negatives, Scoring::Shortcut, rng)
+        }
+    };
     // InfoNCE's temperature, as a leaf whose gradient Adam follows.
     let log_scale = matches!(which, Loss::InfoNce { .. }).then(|| {
         Tensor::<1>::from_data(

@@ -11,13 +11,13 @@ use crate::loss::Temperature;
 use crate::mining::Pool;
 use crate::pairs::{Example, VigorExamples};
 use crate::sampling::{batch_digest, seeded, Prefetch, StepInput};
-use crate::step::{optimize, StepTimes};
+use crate::step::{ground_basis, optimize, StepTimes};
 use burn::optim::{AdamConfig, ModuleOptimizer};
-use burn::tensor::Device;
+use burn::tensor::{Device, Tensor};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_geo::{Enu, SearchArea, TileGrid, Tiling};
-use rewag_net::Model;
+use rewag_net::{preprocess, Model};
 use rewag_world::{City, CityConfig, Condition, Style};
 use std::path::{Path, PathBuf};
 
@@ -352,6 +352,9 @@ pub fn train_step(
     } = input;
     let mut times = StepTimes::default();
     let digest = batch_digest(&batch);
+    // The views' pass through the ground branch, on the tape, when mining
+    // reads it: the loss then reuses it instead of a second pass.
+    let mut basis = None;
     if let Some(pool) = pool {
         let clock = std::time::Instant::now();
         let plain = inference_copy(&model);
@@ -359,13 +362,20 @@ pub fn train_step(
             ExampleSource::Cities(cities) => cities.as_slice(),
             _ => &[],
         };
-        pool.mine(
-            &plain,
-            cities,
-            &mut batch,
-            cfg,
-            &mut seeded(cfg.seed, 3, step as u64),
-        );
+        let rng = &mut seeded(cfg.seed, 3, step as u64);
+        if cfg.mirror_examples {
+            // Mirroring after mining changes the views the loss sees.
+            pool.mine(&plain, cities, &mut batch, cfg, rng);
+        } else {
+            let c = &model.config;
+            let grounds: Vec<&image::RgbImage> = batch.iter().map(|(_, e)| &e.ground).collect();
+            let fovs: Vec<f64> = batch.iter().map(|(_, e)| e.fov_deg).collect();
+            let views = preprocess::batch(&grounds, c.ground_size, c.normalization, &model.device);
+            let taped = ground_basis(&model, views, &fovs);
+            let values = Tensor::<3>::from_data(taped.clone().into_data(), &plain.device);
+            pool.mine_with(&plain, values, cities, &mut batch, cfg, rng);
+            basis = Some(taped);
+        }
         times.mining = clock.elapsed().as_secs_f64();
     }
     if let ExampleSource::Cities(cities) = source {
@@ -391,6 +401,7 @@ pub fn train_step(
         cfg.loss_at(step),
         cfg.negatives(),
         temperature,
+        basis,
         &mut seeded(cfg.seed, 2, step as u64),
         &mut times,
     );

@@ -29,7 +29,8 @@ pub struct TrainBenchArgs {
     #[arg(long)]
     batch: Option<usize>,
     /// Override the recipe's number of training cities (fewer build faster;
-    /// a step's cost does not depend on it).
+    /// mining then costs more, as each example scores the pool tiles of its
+    /// own city and each city holds more of the pool).
     #[arg(long)]
     cities: Option<usize>,
     /// Timed steps (after one untimed warm-up step); the median is reported.
@@ -189,9 +190,9 @@ pub fn run(a: TrainBenchArgs) -> Result<()> {
     println!("{:<34} {:>10}", "part of a step", "median ms");
     for (name, ms) in [
         ("render examples and tiles", median(render)),
-        ("mine hard negatives", part(|t| t.mining)),
+        ("mine (with the ground pass)", part(|t| t.mining)),
         ("images to tensors", part(|t| t.tensors)),
-        ("forward (both branches, loss)", part(|t| t.forward)),
+        ("forward (the rest, loss)", part(|t| t.forward)),
         ("backward", part(|t| t.backward)),
         ("optimizer (Adam)", part(|t| t.optimizer)),
     ] {
