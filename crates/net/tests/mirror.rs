@@ -5,15 +5,13 @@
 use burn::tensor::Device;
 use image::{imageops::flip_horizontal, RgbImage};
 use rewag_net::shortcut::FrameScorer;
-use rewag_net::{Model, NetConfig};
+use rewag_net::Model;
 
 mod common;
-use common::textured;
+use common::{small_config, textured};
 
 fn model(mirror: bool) -> Model {
-    let mut config = NetConfig::small();
-    config.sat_size = [64, 64];
-    config.ground_size = [32, 64];
+    let mut config = small_config();
     config.mirror = mirror;
     Model::new(config, &Device::flex(), 11).unwrap()
 }

@@ -7,12 +7,10 @@ use image::RgbImage;
 use rewag_net::shortcut::FrameScorer;
 use rewag_net::{preprocess, Model, NetConfig};
 mod common;
-use common::textured;
+use common::{small_config, textured};
 
 fn model(gamma: f64) -> Model {
-    let mut config = NetConfig::small();
-    config.sat_size = [64, 64];
-    config.ground_size = [32, 64];
+    let mut config = small_config();
     config.ground_gamma = gamma;
     Model::new(config, &Device::flex(), 5).unwrap()
 }

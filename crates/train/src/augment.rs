@@ -368,9 +368,7 @@ mod tests {
             erase: 0.3,
             ..Photometric::default()
         };
-        let erased = (0..300)
-            .filter(|_| augment(&img, &some, &mut rng) != img)
-            .count();
+        let erased = changed_of_300(&img, &some, &mut rng);
         assert!((60..120).contains(&erased), "{erased} of 300");
     }
 
@@ -406,10 +404,14 @@ mod tests {
             shadow: 0.3,
             ..Photometric::default()
         };
-        let shadowed = (0..300)
-            .filter(|_| augment(&img, &some, &mut rng) != img)
-            .count();
+        let shadowed = changed_of_300(&img, &some, &mut rng);
         assert!((60..120).contains(&shadowed), "{shadowed} of 300");
+    }
+
+    /// Of 300 augmentations of `img` by `p`, how many change it: an
+    /// option's rate.
+    fn changed_of_300(img: &RgbImage, p: &Photometric, rng: &mut Pcg64Mcg) -> usize {
+        (0..300).filter(|_| augment(img, p, rng) != *img).count()
     }
 
     /// The hull of a convex quadrilateral is all of it; of a concave one,

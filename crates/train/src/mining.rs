@@ -5,13 +5,13 @@
 use crate::config::TrainConfig;
 use crate::pairs::{anywhere_tile, road_position, tile, tile_up, Example};
 use crate::sampling::seeded;
-use crate::step::ground_basis;
+use crate::step::ground_pass;
 use burn::tensor::{Tensor, TensorData};
 use image::RgbImage;
 use rand::Rng;
 use rayon::prelude::*;
 use rewag_geo::Enu;
-use rewag_net::{preprocess, Model};
+use rewag_net::Model;
 use rewag_world::{turn_square, City, Condition};
 
 /// The hard-negative pool of one epoch: tiles of the training cities
@@ -122,16 +122,13 @@ impl Pool {
         cfg: &TrainConfig,
         rng: &mut impl Rng,
     ) {
-        let c = &model.config;
-        let grounds: Vec<&RgbImage> = batch.iter().map(|(_, e)| &e.ground).collect();
-        let views = preprocess::batch(&grounds, c.ground_size, c.normalization, &model.device);
-        let fovs: Vec<f64> = batch.iter().map(|(_, e)| e.fov_deg).collect();
-        let basis = ground_basis(model, views, &fovs);
+        let examples: Vec<&Example> = batch.iter().map(|(_, e)| e).collect();
+        let basis = ground_pass(model, &examples);
         self.mine_with(model, basis, cities, batch, cfg, rng);
     }
 
     /// [`mine`](Self::mine) with the batch's views already through
-    /// `model`'s ground branch ([`ground_basis`]: [B, 1 + d, D], on
+    /// `model`'s ground branch ([`ground_pass`]: [B, 1 + d, D], on
     /// `model`'s device), as the training step has them.
     pub fn mine_with(
         &self,
@@ -244,7 +241,6 @@ mod tests {
     use crate::trainer::ExampleSource;
     use burn::tensor::Tensor;
     use rand::Rng;
-    use rewag_net::preprocess;
 
     /// A small recipe of a tiny 4-bin model, 6 examples, a pool of 24.
     fn binned_recipe() -> TrainConfig {
@@ -366,11 +362,8 @@ mod tests {
         let input = StepInput::render(&cfg, &source, 2).unwrap();
         let mut own = input.batch.clone();
         pool.mine(&plain, cities, &mut own, &cfg, &mut seeded(1, 3, 2));
-        let c = &taped.config;
-        let grounds: Vec<_> = input.batch.iter().map(|(_, e)| &e.ground).collect();
-        let fovs: Vec<f64> = input.batch.iter().map(|(_, e)| e.fov_deg).collect();
-        let views = preprocess::batch(&grounds, c.ground_size, c.normalization, &taped.device);
-        let basis = super::ground_basis(&taped, views, &fovs);
+        let examples: Vec<_> = input.batch.iter().map(|(_, e)| e).collect();
+        let basis = super::ground_pass(&taped, &examples);
         let values = Tensor::<3>::from_data(basis.into_data(), &plain.device);
         let mut reused = input.batch.clone();
         pool.mine_with(

@@ -63,6 +63,15 @@ pub fn ground_basis(model: &Model, grounds: Tensor<4>, fovs_deg: &[f64]) -> Tens
     view_basis(model, features.reshape([b, ch, h * w]), fovs_deg)
 }
 
+/// [`ground_basis`] of the examples' views, each at its own FOV.
+pub fn ground_pass(model: &Model, examples: &[&Example]) -> Tensor<3> {
+    let c = &model.config;
+    let views: Vec<_> = examples.iter().map(|e| &e.ground).collect();
+    let fovs: Vec<f64> = examples.iter().map(|e| e.fov_deg).collect();
+    let input = rewag_net::preprocess::batch(&views, c.ground_size, c.normalization, &model.device);
+    ground_basis(model, input, &fovs)
+}
+
 /// Scores every view at each of its planned poses through the exact
 /// shortcut (DESIGN.md §3): the ground head is affine in the pose u, so a
 /// view's descriptor before normalization is g0 + G u, and its score
@@ -366,8 +375,8 @@ pub fn optimize(
         None => {
             let images = BatchImages::new(&model, batch, anywhere, semis);
             lap(&mut times.tensors);
-            let (b, a) = (batch, anywhere);
-            scores_of(&model, images, b, a, negatives, Scoring::Shortcut, rng)
+            let scoring = Scoring::Shortcut;
+            scores_of(&model, images, batch, anywhere, negatives, scoring, rng)
         }
     };
     // InfoNCE's temperature, as a leaf whose gradient Adam follows.

@@ -11,13 +11,13 @@ use crate::loss::Temperature;
 use crate::mining::Pool;
 use crate::pairs::{Example, VigorExamples};
 use crate::sampling::{batch_digest, seeded, Prefetch, StepInput};
-use crate::step::{ground_basis, optimize, StepTimes};
+use crate::step::{ground_pass, optimize, StepTimes};
 use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_geo::{Enu, SearchArea, TileGrid, Tiling};
-use rewag_net::{preprocess, Model};
+use rewag_net::Model;
 use rewag_world::{City, CityConfig, Condition, Style};
 use std::path::{Path, PathBuf};
 
@@ -367,11 +367,8 @@ pub fn train_step(
             // Mirroring after mining changes the views the loss sees.
             pool.mine(&plain, cities, &mut batch, cfg, rng);
         } else {
-            let c = &model.config;
-            let grounds: Vec<&image::RgbImage> = batch.iter().map(|(_, e)| &e.ground).collect();
-            let fovs: Vec<f64> = batch.iter().map(|(_, e)| e.fov_deg).collect();
-            let views = preprocess::batch(&grounds, c.ground_size, c.normalization, &model.device);
-            let taped = ground_basis(&model, views, &fovs);
+            let examples: Vec<&Example> = batch.iter().map(|(_, e)| e).collect();
+            let taped = ground_pass(&model, &examples);
             let values = Tensor::<3>::from_data(taped.clone().into_data(), &plain.device);
             pool.mine_with(&plain, values, cities, &mut batch, cfg, rng);
             basis = Some(taped);

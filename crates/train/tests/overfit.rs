@@ -7,11 +7,11 @@ use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::Device;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
-use rewag_net::{preprocess, Model, NetConfig};
+use rewag_net::{Model, NetConfig};
 use rewag_train::loss::Trinomial;
 use rewag_train::loss::{Loss, Temperature};
 use rewag_train::pairs::{example, Example, ExampleTiles, PairConfig};
-use rewag_train::step::{ground_basis, loss, optimize, Negatives, StepTimes};
+use rewag_train::step::{ground_pass, loss, optimize, Negatives, StepTimes};
 use rewag_train::trainer::optimizer;
 use rewag_world::{City, CityConfig, Style};
 
@@ -102,17 +102,11 @@ fn a_step_given_the_ground_pass_is_the_step_that_makes_its_own() {
         best_offset: false,
     };
     // One Adam step from the same weights, with the pass made inside the
-    // step (None) or given to it; returns the loss and the ground
-    // backbone's first weights after the step.
+    // step (None) or given to it; returns the loss and every weight after
+    // the step.
     let step = |given: bool| {
         let model = Model::new(config.clone(), &device, 2).unwrap();
-        let basis = given.then(|| {
-            let c = &model.config;
-            let views: Vec<_> = batch.iter().map(|e| &e.ground).collect();
-            let fovs: Vec<f64> = batch.iter().map(|e| e.fov_deg).collect();
-            let input = preprocess::batch(&views, c.ground_size, c.normalization, &model.device);
-            ground_basis(&model, input, &fovs)
-        });
+        let basis = given.then(|| ground_pass(&model, &batch.iter().collect::<Vec<_>>()));
         let (model, loss) = optimize(
             model,
             &mut optimizer(),

@@ -18,6 +18,15 @@ pub fn noise<const D: usize>(shape: [usize; D], seed: u64, device: &Device) -> T
     Tensor::from_data(burn::tensor::TensorData::new(v, shape), device)
 }
 
+/// The small network at 64 × 64 tiles and 32 × 64 views: what the tests
+/// of how weights are used (mirror, central crop, tone curve) build on.
+pub fn small_config() -> rewag_net::NetConfig {
+    let mut config = rewag_net::NetConfig::small();
+    config.sat_size = [64, 64];
+    config.ground_size = [32, 64];
+    config
+}
+
 /// Random pixels, so that an image, its mirror image and its centre differ.
 pub fn textured(w: u32, h: u32, seed: u64) -> image::RgbImage {
     let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
