@@ -8,6 +8,7 @@ mod bench;
 mod calibrate;
 mod db;
 mod demo;
+mod ensemble;
 mod eval;
 mod flags;
 mod grid;
@@ -65,6 +66,9 @@ enum Command {
     /// Measure a model's noise on held-out views and store the similarity σ
     /// it calls for in the model file (used by demo, localize and eval).
     Calibrate(calibrate::CalibrateArgs),
+    /// Join trained models of one architecture into one model file that
+    /// scores with their mean (an ensemble; build its databases anew).
+    Ensemble(ensemble::EnsembleArgs),
     /// Measure whole pipelines: medians, and ratios against a reference run
     /// in the same process.
     Bench(bench::BenchArgs),
@@ -110,6 +114,7 @@ fn run(command: Command) -> Result<()> {
         Command::Demo(a) => demo::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Calibrate(a) => calibrate::run(a),
+        Command::Ensemble(a) => ensemble::run(a),
         Command::Bench(a) => bench::run(a),
     }
 }

@@ -9,6 +9,35 @@ fn rewag(args: &[&str]) -> std::process::Output {
         .expect("run rewag")
 }
 
+/// A run's standard output, once it is known to have succeeded (else its
+/// output and errors are the failure's message).
+fn stdout_of_success(o: &std::process::Output) -> String {
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        o.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    text
+}
+
+/// The demo's arguments for a 1 km city, 3 frames and 500 particles.
+fn short_demo<'a>(model: &'a str, out: &'a str) -> Vec<&'a str> {
+    vec![
+        "demo",
+        "--model",
+        model,
+        "--size-km",
+        "1",
+        "--frames",
+        "3",
+        "--particles",
+        "500",
+        "--out",
+        out,
+    ]
+}
+
 #[test]
 fn help_lists_every_subcommand() {
     let out = rewag(&["--help"]);
@@ -24,6 +53,7 @@ fn help_lists_every_subcommand() {
         "demo",
         "eval",
         "calibrate",
+        "ensemble",
         "bench",
     ] {
         assert!(
@@ -162,12 +192,7 @@ fn eval_retrieval_says_which_grid_it_measured_on() {
             args.extend(["--tile-stride", s]);
         }
         let o = rewag(&args);
-        let text = String::from_utf8_lossy(&o.stdout);
-        assert!(
-            o.status.success(),
-            "{text}{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        let text = stdout_of_success(&o);
         assert!(text.lines().next().unwrap().contains(header), "{text}");
         // The shipped pose-aware and no-pose models, sunny and overcast,
         // each with eight rates that are percentages, an offset span (none
@@ -244,12 +269,7 @@ fn eval_retrieval_takes_its_views_along_drives_when_asked() {
         "--out",
         out.path().to_str().unwrap(),
     ]);
-    let text = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let text = stdout_of_success(&o);
     assert!(
         text.lines()
             .next()
@@ -324,12 +344,7 @@ fn calibrate_writes_a_sigma_that_the_demo_then_uses() {
     let m = model.to_str().unwrap();
 
     let o = rewag(&["calibrate", "--model", m, "--views", "40", "--write"]);
-    let text = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let text = stdout_of_success(&o);
     let written: f64 = text
         .lines()
         .find_map(|l| l.strip_prefix("wrote σ = "))
@@ -345,19 +360,7 @@ fn calibrate_writes_a_sigma_that_the_demo_then_uses() {
 
     // The demo takes the model's σ unless told otherwise.
     let demo = |extra: &[&str]| {
-        let mut args = vec![
-            "demo",
-            "--model",
-            m,
-            "--size-km",
-            "1",
-            "--frames",
-            "3",
-            "--particles",
-            "500",
-            "--out",
-            dir,
-        ];
+        let mut args = short_demo(m, dir);
         args.extend(extra);
         let o = rewag(&args);
         let err = String::from_utf8_lossy(&o.stderr).into_owned();
@@ -373,6 +376,57 @@ fn calibrate_writes_a_sigma_that_the_demo_then_uses() {
     assert!(
         asked.contains("similarity σ = 0.2 (--similarity-sigma)"),
         "{asked}"
+    );
+}
+
+/// `rewag ensemble` joins models of one architecture into a file the demo
+/// runs with, and refuses models that cannot be averaged, writing nothing.
+#[test]
+fn ensemble_joins_models_that_the_demo_then_runs_with() {
+    let out = tempfile::tempdir().unwrap();
+    let models = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models");
+    let shipped = models.join("synthetic-bins16-120m.safetensors");
+    let shipped = shipped.to_str().unwrap();
+    let joined = out.path().join("pair.safetensors");
+    let pair = joined.to_str().unwrap();
+    let o = rewag(&["ensemble", shipped, shipped, "--out", pair]);
+    let text = stdout_of_success(&o);
+    assert!(
+        text.contains("2 networks") && text.contains("rewag calibrate"),
+        "{text}"
+    );
+    let device = burn::tensor::Device::flex();
+    let back = rewag_net::Model::load(&joined, None, &device).unwrap();
+    let one = rewag_net::Model::load(std::path::Path::new(shipped), None, &device).unwrap();
+    assert_eq!(back.ensemble.len(), 1);
+    assert_eq!(back.descriptor_len(), 2 * one.descriptor_len());
+    assert_eq!(
+        back.similarity_sigma, None,
+        "the mean's σ is not a member's"
+    );
+    let dir = out.path().join("demo");
+    stdout_of_success(&rewag(&short_demo(pair, dir.to_str().unwrap())));
+
+    let small = models.join("synthetic-small.safetensors");
+    let other = out.path().join("other.safetensors");
+    let o = rewag(&[
+        "ensemble",
+        shipped,
+        small.to_str().unwrap(),
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("model 2 has another architecture"),
+        "{err}"
+    );
+    assert!(!other.exists());
+    let o = rewag(&["ensemble", shipped, pair, "--out", pair]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("one of the models joined"),
+        "{err}"
     );
 }
 

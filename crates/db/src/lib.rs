@@ -395,7 +395,7 @@ pub fn build(
         version: VERSION,
         grid,
         tile_px: options.tile_px,
-        dim: c.descriptor_dim(),
+        dim: model.descriptor_len(),
         model_hash: model.hash(),
         source: source.describe(),
         turns: c.turns(),

@@ -382,11 +382,12 @@ impl<'a> Localizer<'a> {
         self.filter.particles()
     }
 
-    /// The frame's scorer: one pass of the ground branch.
+    /// The frame's scorer: one pass of each of the model's ground branches
+    /// (an ensemble has several: `Model::frame_scorer`).
     pub fn scorer(&self, image: &RgbImage) -> FrameScorer {
         // A model not told the FOV ignores it; one told it has it (`new`).
         let fov = self.camera_fov_deg.unwrap_or(90.0);
-        FrameScorer::new(self.model.pose_basis(&self.model.view_frame(image, fov)))
+        self.model.frame_scorer(image, fov)
     }
 
     /// One frame: predict with its odometry, weigh by its image.

@@ -40,12 +40,18 @@ fn setup_model(dir: &std::path::Path, stride: f64, config: NetConfig) -> (City, 
     })
     .unwrap();
     let model = Model::new(config, &Device::flex(), 3).unwrap();
+    let db = database(&dir.join("db.safetensors"), &city, &model, stride);
+    (city, model, db)
+}
+
+/// The 480 m × 360 m database of `model` of 60 m tiles every `stride` metres.
+fn database(path: &std::path::Path, city: &City, model: &Model, stride: f64) -> Database {
     let area = SearchArea::in_frame(*city.frame(), Enu::new(-240.0, -180.0), 480.0, 360.0).unwrap();
     let grid = TileGrid::with_stride(area, 60.0, stride).unwrap();
-    let db = build(
-        &dir.join("db.safetensors"),
-        &model,
-        &mut CitySource { city: &city },
+    build(
+        path,
+        model,
+        &mut CitySource { city },
         grid,
         BuildOptions {
             tile_px: 32,
@@ -53,8 +59,77 @@ fn setup_model(dir: &std::path::Path, stride: f64, config: NetConfig) -> (City, 
         },
         |_| {},
     )
-    .unwrap();
-    (city, model, db)
+    .unwrap()
+}
+
+/// An ensemble's database and measurement score each particle with its
+/// members' mean: each member's score from its own database, turns
+/// blended, own headings.
+#[test]
+fn an_ensemble_scores_each_particle_with_its_members_mean() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = NetConfig {
+        heading_bins: 8,
+        turn_blend: true,
+        ..NetConfig::tiny()
+    };
+    let (city, a, db_a) = setup_model(dir.path(), 60.0, config.clone());
+    let b = Model::new(config, &Device::flex(), 4).unwrap();
+    let db_b = database(&dir.path().join("b.safetensors"), &city, &b, 60.0);
+    let pair = Model::ensemble(vec![a.clone(), b.clone()]).unwrap();
+    let db = database(&dir.path().join("pair.safetensors"), &city, &pair, 60.0);
+    assert_eq!(db.meta().dim, 2 * db_a.meta().dim);
+    assert!(
+        db.check_model(&a).is_err(),
+        "a member's database is not the ensemble's"
+    );
+    let positions: Vec<Enu> = (0..40)
+        .map(|i| Enu::new(-250.0 + 13.0 * i as f64, -170.0 + 9.0 * i as f64))
+        .collect();
+    let headings: Vec<f64> = (0..positions.len()).map(|i| 0.7 * i as f64).collect();
+    let particles = Particles::from_positions(&positions, Some(headings));
+    let img = city.view(
+        &Camera::street(Enu::new(10.0, 5.0), 1.0, 90.0, 32, 16),
+        Condition::Sunny,
+    );
+    let similarities = |model: &Model, db: &Database| -> Vec<f32> {
+        let scorer = model.frame_scorer(&img, 90.0);
+        let mut buffers = Buffers::default();
+        let mut m = TileMeasurement::new(
+            db,
+            &scorer,
+            None,
+            SimilarityModel::Gaussian { sigma: 0.1 },
+            &mut buffers,
+        );
+        m.blend_turns = true;
+        let mut out = vec![0.0; positions.len()];
+        m.log_likelihoods(&particles, &mut out);
+        buffers.similarities
+    };
+    let (sa, sb, s) = (
+        similarities(&a, &db_a),
+        similarities(&b, &db_b),
+        similarities(&pair, &db),
+    );
+    let mut inside = 0;
+    for i in 0..positions.len() {
+        if s[i].is_nan() {
+            assert!(sa[i].is_nan() && sb[i].is_nan(), "particle {i}");
+            continue;
+        }
+        inside += 1;
+        let mean = (sa[i] + sb[i]) / 2.0;
+        assert!(
+            (s[i] - mean).abs() < 1e-5,
+            "particle {i}: {} against {mean}",
+            s[i]
+        );
+    }
+    assert!(
+        inside > 20 && inside < positions.len(),
+        "{inside} particles inside"
+    );
 }
 
 #[test]

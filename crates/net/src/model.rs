@@ -1,7 +1,7 @@
 use crate::backbone::ConvStack;
 use crate::config::{ConvInit, NetConfig};
 use crate::safa::Safa;
-use crate::shortcut::PoseBasis;
+use crate::shortcut::{FrameScorer, PoseBasis, MAX_MEMBERS};
 use crate::weights::{NamedTensors, WeightError};
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -35,6 +35,14 @@ pub struct Model {
     /// (they were all trained on [`Tiling::PAPER`]). Outside the content
     /// hash, as σ is.
     pub tiling: Option<Tiling>,
+    /// An ensemble's further members: networks of the same architecture
+    /// scored beside `net`, the model's score their mean
+    /// ([`FrameScorer::ensemble`]); empty for one network. Training trains
+    /// `net` alone; the per-network methods ([`Self::satellite`],
+    /// [`Self::view_frame`], [`Self::pose_basis`], …) are `net`'s, and
+    /// [`Self::tile_descriptors`] and [`Self::frame_scorer`] the whole
+    /// model's.
+    pub ensemble: Vec<Siamese>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -62,6 +70,10 @@ pub enum ModelError {
         stride: Option<String>,
         why: String,
     },
+    #[error("{path}: `{MEMBERS_KEY}` is {value:?}, not a count of 1 to {MAX_MEMBERS} networks")]
+    BadMembers { path: String, value: String },
+    #[error("ensemble members differ: {why}")]
+    Ensemble { why: String },
     #[error(
         "{path}: content hash {found} differs from the recorded {recorded}: the file is damaged"
     )]
@@ -72,7 +84,8 @@ pub enum ModelError {
     },
 }
 
-/// One frame's backbone output, computed once and shared by all particles.
+/// One frame's backbone output through one network, computed once and
+/// shared by all particles.
 #[derive(Debug, Clone)]
 pub struct GroundFrame {
     /// F as [C, P] of each image of the view: the view, then its central
@@ -92,6 +105,16 @@ const HASH_KEY: &str = "rewag.hash";
 const SIGMA_KEY: &str = "rewag.similarity_sigma";
 const TILE_SIDE_KEY: &str = "rewag.tile_side";
 const TILE_STRIDE_KEY: &str = "rewag.tile_stride";
+const MEMBERS_KEY: &str = "rewag.members";
+
+/// The tensor-name prefix of an ensemble's member `k` (0 is `net`'s, none).
+fn member_prefix(k: usize) -> String {
+    if k == 0 {
+        String::new()
+    } else {
+        format!("member{}.", k + 1)
+    }
+}
 
 fn flat<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()
@@ -138,41 +161,65 @@ impl Model {
             device: device.clone(),
             similarity_sigma: None,
             tiling: None,
+            ensemble: Vec::new(),
         })
     }
 
     /// Unit descriptors [B, K·C] of satellite images [B, 3, H, W].
     pub fn satellite(&self, images: Tensor<4>) -> Tensor<2> {
-        let f = self.net.sat_backbone.forward(images);
-        let [b, c, h, w] = f.dims();
-        self.net
-            .sat_head
-            .forward(f.reshape([b, c, h * w]), None, None)
+        satellite(&self.net, images)
+    }
+
+    /// The networks it scores with: `net`, then the ensemble's others.
+    pub fn members(&self) -> impl Iterator<Item = &Siamese> {
+        std::iter::once(&self.net).chain(&self.ensemble)
+    }
+
+    /// The length of its tile descriptors: a network's
+    /// [`NetConfig::descriptor_dim`], times the members of an ensemble.
+    pub fn descriptor_len(&self) -> usize {
+        self.config.descriptor_dim() * (1 + self.ensemble.len())
     }
 
     /// Unit descriptors of satellite tiles of any size (resized to the
     /// model's input), row-major [tiles × D]: what a database stores.
-    /// Mirrored ([`NetConfig::mirror`]): each row is the tile's and its
-    /// mirror image's, each over √2.
+    /// Mirrored ([`NetConfig::mirror`]): each network's part is the tile's
+    /// and its mirror image's, each over √2. An ensemble of M: each row is
+    /// its members' descriptors end to end, each over √M.
     pub fn tile_descriptors(&self, tiles: &[&image::RgbImage]) -> Vec<f32> {
         let c = &self.config;
-        let plain = flat(self.satellite(crate::preprocess::tiles(tiles, c, &self.device)));
-        if !c.mirror {
-            return plain;
-        }
-        let flipped: Vec<image::RgbImage> = tiles
-            .iter()
-            .map(|t| image::imageops::flip_horizontal(*t))
-            .collect();
-        let refs: Vec<&image::RgbImage> = flipped.iter().collect();
-        let mirrored = flat(self.satellite(crate::preprocess::tiles(&refs, c, &self.device)));
+        let images = crate::preprocess::tiles(tiles, c, &self.device);
+        let flipped = c.mirror.then(|| {
+            let flipped: Vec<image::RgbImage> = tiles
+                .iter()
+                .map(|t| image::imageops::flip_horizontal(*t))
+                .collect();
+            let refs: Vec<&image::RgbImage> = flipped.iter().collect();
+            crate::preprocess::tiles(&refs, c, &self.device)
+        });
+        // Each member's rows, and each part's scale (its share of a unit row).
         let half = c.head_dim();
-        let scale = std::f32::consts::FRAC_1_SQRT_2;
-        plain
-            .chunks_exact(half)
-            .zip(mirrored.chunks_exact(half))
-            .flat_map(|(a, b)| a.iter().chain(b).map(|v| v * scale))
-            .collect()
+        let members = 1 + self.ensemble.len();
+        let parts = members * if c.mirror { 2 } else { 1 };
+        let scale = 1.0 / (parts as f32).sqrt();
+        let described: Vec<Vec<f32>> = self
+            .members()
+            .flat_map(|net| {
+                let plain = flat(satellite(net, images.clone()));
+                let mirrored = flipped.clone().map(|f| flat(satellite(net, f)));
+                std::iter::once(plain).chain(mirrored)
+            })
+            .collect();
+        if parts == 1 {
+            return described.into_iter().next().expect("one part");
+        }
+        let mut rows = Vec::with_capacity(tiles.len() * parts * half);
+        for t in 0..tiles.len() {
+            for part in &described {
+                rows.extend(part[t * half..(t + 1) * half].iter().map(|v| v * scale));
+            }
+        }
+        rows
     }
 
     /// Unit descriptors [B, K·C] of ground images [B, 3, H, W] of FOVs
@@ -207,6 +254,11 @@ impl Model {
     /// [`Self::view_frame`] makes them), and of their mirror images in the
     /// same batch when the model is mirrored.
     pub fn ground_frame(&self, images: Tensor<4>, fovs_deg: &[f64]) -> GroundFrame {
+        self.ground_frame_of(&self.net, images, fovs_deg)
+    }
+
+    /// [`Self::ground_frame`] through one of its networks.
+    fn ground_frame_of(&self, net: &Siamese, images: Tensor<4>, fovs_deg: &[f64]) -> GroundFrame {
         let n = images.dims()[0];
         assert_eq!(fovs_deg.len(), n, "one FOV per image");
         let fov_codes = fovs_deg.iter().map(|&f| self.config.fov_code(f)).collect();
@@ -215,7 +267,7 @@ impl Model {
         } else {
             images
         };
-        let f = self.net.ground_backbone.forward(images);
+        let f = net.ground_backbone.forward(images);
         let [b, c, h, w] = f.dims();
         let mut features: Vec<Tensor<2>> = f
             .reshape([b, c, h * w])
@@ -237,6 +289,25 @@ impl Model {
     /// (cut from the view as given, so a large camera frame keeps its
     /// detail; its FOV the narrower one of its width).
     pub fn view_frame(&self, view: &image::RgbImage, fov_deg: f64) -> GroundFrame {
+        let (images, fovs) = self.view_images(view, fov_deg);
+        self.ground_frame(images, &fovs)
+    }
+
+    /// The frame's scorer ([`FrameScorer`]): [`Self::view_frame`] and
+    /// [`Self::pose_basis`] through each of the model's networks, the view
+    /// prepared once.
+    pub fn frame_scorer(&self, view: &image::RgbImage, fov_deg: f64) -> FrameScorer {
+        let (images, fovs) = self.view_images(view, fov_deg);
+        let bases: Vec<PoseBasis> = self
+            .members()
+            .map(|net| self.pose_basis_of(net, &self.ground_frame_of(net, images.clone(), &fovs)))
+            .collect();
+        FrameScorer::ensemble(&bases)
+    }
+
+    /// A view's images as the ground branch takes them, and their FOVs
+    /// ([`Self::view_frame`]).
+    fn view_images(&self, view: &image::RgbImage, fov_deg: f64) -> (Tensor<4>, Vec<f64>) {
         let c = &self.config;
         let toned = (c.ground_gamma > 0.0).then(|| crate::preprocess::tone(view, c.ground_gamma));
         let view = toned.as_ref().unwrap_or(view);
@@ -249,10 +320,8 @@ impl Model {
             let half = (fov_deg.to_radians() / 2.0).tan() * c.ground_crop;
             fovs.push(2.0 * half.atan().to_degrees());
         }
-        self.ground_frame(
-            crate::preprocess::batch(&views, c.ground_size, c.normalization, &self.device),
-            &fovs,
-        )
+        let images = crate::preprocess::batch(&views, c.ground_size, c.normalization, &self.device);
+        (images, fovs)
     }
 
     /// The direct evaluation: the full SAFA head once per pose [N, d], the
@@ -290,11 +359,16 @@ impl Model {
     /// end to end, the mirror images' G with its columns signed by
     /// [`NetConfig::mirror_signs`], so that g(u) stays affine.
     pub fn pose_basis(&self, frame: &GroundFrame) -> PoseBasis {
+        self.pose_basis_of(&self.net, frame)
+    }
+
+    /// [`Self::pose_basis`] through one of its networks, of that network's frame.
+    fn pose_basis_of(&self, net: &Siamese, frame: &GroundFrame) -> PoseBasis {
         let summed = |features: &[Tensor<2>]| {
             features
                 .iter()
                 .zip(&frame.fov_codes)
-                .map(|(f, &fov)| self.head_basis(f, fov))
+                .map(|(f, &fov)| self.head_basis(net, f, fov))
                 .reduce(|mut a, b| {
                     a.g0.iter_mut().zip(&b.g0).for_each(|(x, y)| *x += y);
                     a.g.iter_mut().zip(&b.g).for_each(|(x, y)| *x += y);
@@ -327,8 +401,8 @@ impl Model {
 
     /// g0 and G of one backbone output F [C, P] through the ground head,
     /// with its FOV code when the head takes one.
-    fn head_basis(&self, features: &Tensor<2>, fov: Option<f32>) -> PoseBasis {
-        let head = &self.net.ground_head;
+    fn head_basis(&self, net: &Siamese, features: &Tensor<2>, fov: Option<f32>) -> PoseBasis {
+        let head = &net.ground_head;
         let [c, p] = features.dims();
         let [k, zin, h] = head.w1.val().dims();
         let frame = head.frame_dim;
@@ -402,13 +476,55 @@ impl Model {
     }
 
     /// Every weight, by name (`sat.features.N.weight`, `ground.head.w1`, …).
+    /// An ensemble's further members under `member2.`, `member3.`, ….
     pub fn tensors(&self) -> NamedTensors {
         let mut t = NamedTensors::default();
-        self.net.sat_backbone.export("sat.", &mut t);
-        self.net.ground_backbone.export("ground.", &mut t);
-        self.net.sat_head.export("sat.head.", &mut t);
-        self.net.ground_head.export("ground.head.", &mut t);
+        for (k, net) in self.members().enumerate() {
+            let p = member_prefix(k);
+            net.sat_backbone.export(&format!("{p}sat."), &mut t);
+            net.ground_backbone.export(&format!("{p}ground."), &mut t);
+            net.sat_head.export(&format!("{p}sat.head."), &mut t);
+            net.ground_head.export(&format!("{p}ground.head."), &mut t);
+        }
         t
+    }
+
+    /// An ensemble of `models`, scored as their mean (`rewag ensemble`):
+    /// one architecture and one tiling, the first model's; σ unmeasured
+    /// (the mean's spread is not a member's).
+    pub fn ensemble(models: Vec<Model>) -> Result<Self, ModelError> {
+        let bad = |why: String| ModelError::Ensemble { why };
+        let count: usize = models.iter().map(|m| 1 + m.ensemble.len()).sum();
+        if !(2..=MAX_MEMBERS).contains(&count) {
+            return Err(bad(format!(
+                "{count} networks; an ensemble has 2 to {MAX_MEMBERS}"
+            )));
+        }
+        let mut models = models.into_iter();
+        let mut first = models.next().expect("two or more");
+        for (k, m) in models.enumerate() {
+            if m.config != first.config {
+                return Err(bad(format!(
+                    "model {} has another architecture or preprocessing than model 1:\n  1: {}\n  {}: {}",
+                    k + 2,
+                    serde_json::to_string(&first.config).expect("config serializes"),
+                    k + 2,
+                    serde_json::to_string(&m.config).expect("config serializes"),
+                )));
+            }
+            if m.tiling_or_paper() != first.tiling_or_paper() {
+                return Err(bad(format!(
+                    "model {} was trained on other tiles ({:?}) than model 1 ({:?})",
+                    k + 2,
+                    m.tiling_or_paper(),
+                    first.tiling_or_paper()
+                )));
+            }
+            first.ensemble.push(m.net);
+            first.ensemble.extend(m.ensemble);
+        }
+        first.similarity_sigma = None;
+        Ok(first)
     }
 
     /// The content hash over architecture and weights.
@@ -431,6 +547,10 @@ impl Model {
         let hash = t.content_hash(&config);
         t.metadata.insert(CONFIG_KEY.into(), config);
         t.metadata.insert(HASH_KEY.into(), hash);
+        if !self.ensemble.is_empty() {
+            t.metadata
+                .insert(MEMBERS_KEY.into(), (1 + self.ensemble.len()).to_string());
+        }
         if let Some(sigma) = self.similarity_sigma {
             t.metadata.insert(SIGMA_KEY.into(), sigma.to_string());
         }
@@ -491,13 +611,32 @@ impl Model {
             },
         };
         let tiling = read_tiling(&p, &t.metadata)?;
+        let members = match t.metadata.get(MEMBERS_KEY) {
+            None => 1,
+            Some(v) => match v.parse::<usize>() {
+                Ok(n) if (1..=MAX_MEMBERS).contains(&n) => n,
+                _ => {
+                    return Err(ModelError::BadMembers {
+                        path: p,
+                        value: v.clone(),
+                    })
+                }
+            },
+        };
         let mut model = Self::new(config, device, 0)?;
         model.similarity_sigma = similarity_sigma;
         model.tiling = tiling;
-        model.net.sat_backbone.load("sat.", &t, device)?;
-        model.net.ground_backbone.load("ground.", &t, device)?;
-        model.net.sat_head.load("sat.head.", &t, device)?;
-        model.net.ground_head.load("ground.head.", &t, device)?;
+        model.ensemble = vec![model.net.clone(); members - 1];
+        let Model { net, ensemble, .. } = &mut model;
+        for (k, net) in std::iter::once(net).chain(ensemble.iter_mut()).enumerate() {
+            let p = member_prefix(k);
+            net.sat_backbone.load(&format!("{p}sat."), &t, device)?;
+            net.ground_backbone
+                .load(&format!("{p}ground."), &t, device)?;
+            net.sat_head.load(&format!("{p}sat.head."), &t, device)?;
+            net.ground_head
+                .load(&format!("{p}ground.head."), &t, device)?;
+        }
         Ok(model)
     }
 
@@ -540,4 +679,11 @@ fn read_tiling(
         }
         _ => Err(bad("a file records both or neither".into())),
     }
+}
+
+/// Unit descriptors [B, K·C] of satellite images [B, 3, H, W] through one network.
+fn satellite(net: &Siamese, images: Tensor<4>) -> Tensor<2> {
+    let f = net.sat_backbone.forward(images);
+    let [b, c, h, w] = f.dims();
+    net.sat_head.forward(f.reshape([b, c, h * w]), None, None)
 }

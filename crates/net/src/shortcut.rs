@@ -2,14 +2,19 @@
 //!
 //! The ground SAFA head is affine in the pose u, so for a fixed frame the
 //! unnormalized descriptor is g(u) = g0 + G·u. From the frame's g0 and G
-//! ([`PoseBasis`], computed once per frame by [`crate::Siamese::pose_basis`])
+//! ([`PoseBasis`], computed once per frame by [`crate::Model::pose_basis`])
 //! and a tile descriptor ŝ, a tile needs c0 = ⟨g0, ŝ⟩ and c = Gᵀŝ (O(d·KC),
 //! once per occupied tile) and a particle needs
 //! s(u) = (c0 + cᵀu) / √(‖g0‖² + 2 g0ᵀG u + uᵀ GᵀG u), O(d²).
+//! An ensemble's score is its members' mean, each member exact in its own
+//! part of the descriptor ([`FrameScorer::ensemble`]).
 //! Plain Rust on f32 slices: the hot path knows nothing of tensors.
 
 use crate::config::PoseEncoding;
 use rayon::prelude::*;
+
+/// The most networks an ensemble scores with ([`FrameScorer::ensemble`]).
+pub const MAX_MEMBERS: usize = 4;
 
 /// The affine form of one frame's ground descriptor: g(u) = g0 + G·u.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,22 +26,36 @@ pub struct PoseBasis {
     pub g: Vec<f32>,
 }
 
-/// A tile's contribution: c0 = ⟨g0, ŝ⟩ and c = Gᵀŝ.
+/// A tile's contribution to each member's score: c0 = ⟨g0, ŝ⟩ and c = Gᵀŝ
+/// over that member's part of the tile descriptor ŝ.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct TileCoefficients {
-    pub c0: f32,
-    pub c: [f32; 4],
+    pub c0: [f32; MAX_MEMBERS],
+    pub c: [[f32; 4]; MAX_MEMBERS],
 }
 
 /// Per-frame constants for scoring particles.
 #[derive(Debug, Clone)]
 pub struct FrameScorer {
-    basis: PoseBasis,
+    encoding: PoseEncoding,
+    d: usize,
+    members: Vec<MemberScorer>,
+    /// Each member's weight in the score: 1/√M, since each member's part of
+    /// an ensemble's tile descriptor is scaled by 1/√M (the whole a unit
+    /// vector), so that the score is the members' mean cosine.
+    weight: f64,
+}
+
+/// One network's constants, over its part of the descriptor.
+#[derive(Debug, Clone)]
+struct MemberScorer {
+    /// Where its part of a tile descriptor starts, and its length.
+    start: usize,
+    len: usize,
     /// [g0 | G] in blocks of eight rows: block k holds rows 8k..8k+8 of the
     /// five columns (g0, then G's d columns, zero-padded to four), so one
     /// streaming pass over ŝ gives every dot product.
     blocks: Vec<[[f32; 8]; 5]>,
-    d: usize,
     /// ‖g0‖².
     n0: f64,
     /// Gᵀg0.
@@ -45,8 +64,8 @@ pub struct FrameScorer {
     m: [[f64; 4]; 4],
 }
 
-impl FrameScorer {
-    pub fn new(basis: PoseBasis) -> Self {
+impl MemberScorer {
+    fn new(basis: &PoseBasis, start: usize) -> Self {
         let d = basis.encoding.dim();
         let dim = basis.g0.len();
         let (mut n0, mut b, mut m) = (0.0f64, [0.0f64; 4], [[0.0f64; 4]; 4]);
@@ -78,22 +97,18 @@ impl FrameScorer {
             })
             .collect();
         Self {
-            basis,
+            start,
+            len: dim,
             blocks,
-            d,
             n0,
             b,
             m,
         }
     }
 
-    pub fn encoding(&self) -> PoseEncoding {
-        self.basis.encoding
-    }
-
-    /// c0 and c for a unit tile descriptor ŝ (length D).
-    pub fn tile(&self, s: &[f32]) -> TileCoefficients {
-        assert_eq!(s.len(), self.basis.g0.len(), "tile descriptor length");
+    /// (c0, c) over this member's part of ŝ.
+    fn tile(&self, s: &[f32]) -> (f32, [f32; 4]) {
+        let s = &s[self.start..self.start + self.len];
         // One pass over ŝ for all 1 + d dot products, eight lanes each.
         let mut acc = [[0.0f32; 8]; 5];
         let whole = s.len() / 8;
@@ -115,25 +130,101 @@ impl FrameScorer {
                     .sum::<f64>();
             }
         }
-        TileCoefficients {
-            c0: out[0] as f32,
-            c: [out[1] as f32, out[2] as f32, out[3] as f32, out[4] as f32],
+        (
+            out[0] as f32,
+            [out[1] as f32, out[2] as f32, out[3] as f32, out[4] as f32],
+        )
+    }
+
+    /// ⟨g(u), ŝ⟩ / ‖g(u)‖ from the tile's (c0, c).
+    #[inline]
+    fn cosine(&self, d: usize, c0: f32, c: &[f32; 4], u: &[f64; 4]) -> f64 {
+        let mut dot = f64::from(c0);
+        let mut norm2 = self.n0;
+        for i in 0..d {
+            dot += f64::from(c[i]) * u[i];
+            let mu: f64 = self.m[i][..d].iter().zip(u).map(|(m, u)| m * u).sum();
+            norm2 += 2.0 * self.b[i] * u[i] + u[i] * mu;
+        }
+        dot / norm2.max(1e-24).sqrt()
+    }
+}
+
+impl FrameScorer {
+    /// One network's scorer: the score is the cosine of g(u) and ŝ.
+    pub fn new(basis: PoseBasis) -> Self {
+        Self::ensemble(&[basis])
+    }
+
+    /// An ensemble's scorer, one basis per member, all of one pose
+    /// encoding: a tile descriptor is the members' unit descriptors end to
+    /// end, each over √M (`Model::tile_descriptors`), and the score is the
+    /// members' mean cosine.
+    ///
+    /// # Panics
+    /// With no member, more than [`MAX_MEMBERS`], or members of different
+    /// pose encodings (a model file cannot hold such: `Model::load`).
+    pub fn ensemble(bases: &[PoseBasis]) -> Self {
+        assert!(
+            (1..=MAX_MEMBERS).contains(&bases.len()),
+            "an ensemble of {} members (1 to {MAX_MEMBERS})",
+            bases.len()
+        );
+        let encoding = bases[0].encoding;
+        assert!(
+            bases.iter().all(|b| b.encoding == encoding),
+            "ensemble members of different pose encodings"
+        );
+        let mut start = 0;
+        let members = bases
+            .iter()
+            .map(|b| {
+                let m = MemberScorer::new(b, start);
+                start += b.g0.len();
+                m
+            })
+            .collect();
+        Self {
+            encoding,
+            d: encoding.dim(),
+            members,
+            weight: 1.0 / (bases.len() as f64).sqrt(),
         }
     }
 
-    /// Cosine similarity of the pose-aware ground descriptor at pose u with
-    /// the tile whose coefficients are `t`.
+    pub fn encoding(&self) -> PoseEncoding {
+        self.encoding
+    }
+
+    /// The length of the tile descriptors it scores: its members' together.
+    pub fn descriptor_len(&self) -> usize {
+        self.members.iter().map(|m| m.len).sum()
+    }
+
+    /// Each member's c0 and c for a unit tile descriptor ŝ (length
+    /// [`Self::descriptor_len`]).
+    pub fn tile(&self, s: &[f32]) -> TileCoefficients {
+        assert_eq!(s.len(), self.descriptor_len(), "tile descriptor length");
+        let mut t = TileCoefficients::default();
+        for (k, m) in self.members.iter().enumerate() {
+            (t.c0[k], t.c[k]) = m.tile(s);
+        }
+        t
+    }
+
+    /// Similarity of the pose-aware ground descriptor at pose u with the
+    /// tile whose coefficients are `t`: the cosine, or an ensemble's mean
+    /// cosine.
     #[inline]
     pub fn similarity(&self, t: &TileCoefficients, u: [f32; 4]) -> f32 {
         let u = u.map(f64::from);
-        let mut dot = f64::from(t.c0);
-        let mut norm2 = self.n0;
-        for i in 0..self.d {
-            dot += f64::from(t.c[i]) * u[i];
-            let mu: f64 = self.m[i][..self.d].iter().zip(&u).map(|(m, u)| m * u).sum();
-            norm2 += 2.0 * self.b[i] * u[i] + u[i] * mu;
-        }
-        (dot / norm2.max(1e-24).sqrt()) as f32
+        let sum: f64 = self
+            .members
+            .iter()
+            .enumerate()
+            .map(|(k, m)| m.cosine(self.d, t.c0[k], &t.c[k], &u))
+            .sum();
+        (sum * self.weight) as f32
     }
 }
 

@@ -105,7 +105,8 @@ impl Model {
     }
 
     /// The ground descriptor of one frame at the pose u = 0 (the frame
-    /// part g0 of the affine head, `DESIGN.md` §3): float32, length D.
+    /// part g0 of the affine head, `DESIGN.md` §3): float32, length D. An
+    /// ensemble has none (ValueError): its score is its members' mean.
     fn ground_descriptor<'py>(
         &self,
         py: Python<'py>,
@@ -113,6 +114,13 @@ impl Model {
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let image = rgb_image(image)?;
         let m = &self.inner;
+        if !m.ensemble.is_empty() {
+            return Err(PyValueError::new_err(format!(
+                "an ensemble of {} networks has no one ground descriptor: score with \
+                 Model.similarity",
+                1 + m.ensemble.len()
+            )));
+        }
         let g0 = py.detach(|| pose_basis(m, &image).g0);
         Ok(PyArray1::from_vec(py, g0))
     }
@@ -175,7 +183,7 @@ impl Model {
     ) -> PyResult<f32> {
         let image = rgb_image(image)?;
         let s = tile_descriptor.as_slice()?.to_vec();
-        let dim = self.inner.config.descriptor_dim();
+        let dim = self.inner.descriptor_len();
         if s.len() != dim {
             return Err(PyValueError::new_err(format!(
                 "tile_descriptor must have the model's length {dim}, not {}",
@@ -191,7 +199,7 @@ impl Model {
         }
         let m = &self.inner;
         Ok(py.detach(|| {
-            let scorer = rewag_net::shortcut::FrameScorer::new(pose_basis(m, &image));
+            let scorer = m.frame_scorer(&image, 90.0);
             // With heading bins: in the axes of the turn nearest the heading.
             let (_, u) = m.config.encode_pose(heading_deg.to_radians(), dx, dy);
             scorer.similarity(&scorer.tile(&s), u)

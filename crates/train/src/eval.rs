@@ -94,7 +94,7 @@ pub fn tile_descriptors(
     let c = &model.config;
     let tiles: Vec<TileId> = grid.tiles().collect();
     let ups = c.turn_ups();
-    let mut out = Vec::with_capacity(tiles.len() * c.turns() * c.descriptor_dim());
+    let mut out = Vec::with_capacity(tiles.len() * c.turns() * model.descriptor_len());
     for chunk in tiles.chunks(batch.max(1)) {
         let imgs: Vec<RgbImage> = chunk
             .iter()
@@ -168,8 +168,8 @@ pub struct QueryScores {
     pub offset_span: f64,
 }
 
-/// Scores the view `frame` ([`Model::view_frame`]: the backbone pass of a
-/// view taken at `heading` in `truth`) against the unit
+/// Scores the view of `scorer` ([`Model::frame_scorer`] of a view taken at
+/// `heading` in `truth`) against the unit
 /// descriptors `tiles` [tiles × turns × D] of `grid` ([`tile_descriptors`]),
 /// each tile in the turn nearest the heading (and the next, weighed, when
 /// the model blends turns: `NetConfig::turn_blend`) and at the best of the
@@ -178,13 +178,13 @@ pub fn score_query(
     model: &Model,
     grid: &TileGrid,
     tiles: &[f32],
-    frame: &rewag_net::GroundFrame,
+    scorer: &FrameScorer,
     heading: f64,
     truth: TileLocation,
     offsets: &[f32],
 ) -> QueryScores {
     let c = &model.config;
-    let dim = c.descriptor_dim();
+    let dim = model.descriptor_len();
     let turns = c.turns();
     let n = tiles.len() / (dim * turns).max(1);
     // The turns a pose at this heading is scored in, and their weights;
@@ -198,7 +198,6 @@ pub fn score_query(
                 (turn.bin, up, if c.turn_blend { w } else { 1.0 })
             })
             .collect();
-    let scorer = FrameScorer::new(model.pose_basis(frame));
     let coefficients = |t: usize| -> Vec<TileCoefficients> {
         scored
             .iter()
@@ -317,7 +316,7 @@ pub fn recall_at(
             model,
             grid,
             tiles,
-            &model.view_frame(&img, fov_deg),
+            &model.frame_scorer(&img, fov_deg),
             heading,
             truth,
             &offsets,

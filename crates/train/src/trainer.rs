@@ -125,6 +125,16 @@ fn init_from(
     device: &Device,
 ) -> Result<Model, TrainError> {
     let mut model = Model::load(path, None, device)?;
+    if !model.ensemble.is_empty() {
+        return Err(rewag_net::ModelError::Ensemble {
+            why: format!(
+                "{} is an ensemble of {} networks: training starts from one network's weights",
+                path.display(),
+                1 + model.ensemble.len()
+            ),
+        }
+        .into());
+    }
     model.config = model.config.as_trained();
     if model.config != *net {
         let text = |c: &rewag_net::NetConfig| serde_json::to_string(c).expect("config serializes");
@@ -149,6 +159,7 @@ pub fn inference_copy(model: &Model) -> Model {
         device: Device::flex(),
         similarity_sigma: model.similarity_sigma,
         tiling: model.tiling,
+        ensemble: model.ensemble.iter().map(|net| net.valid()).collect(),
     }
 }
 

@@ -145,8 +145,8 @@ fn figures(a: &EvalArgs, test: &HeldOutCity, model: &Model, tiles: &[f32]) -> Re
         &model.config,
     );
     let offsets = eval::tile_offsets(grid, usize::from(a.retrieval_offsets));
-    let frame = model.view_frame(&view, a.retrieval_fov);
-    let q = eval::score_query(model, grid, tiles, &frame, heading, truth, &offsets);
+    let scorer = model.frame_scorer(&view, a.retrieval_fov);
+    let q = eval::score_query(model, grid, tiles, &scorer, heading, truth, &offsets);
     let mut order: Vec<usize> = (0..q.scores.len()).collect();
     order.sort_by(|&x, &y| q.scores[y].total_cmp(&q.scores[x]));
     let ti = grid.index(truth.tile).context("the true tile")?;
