@@ -420,6 +420,34 @@ pub fn train_step(
 mod tests {
     use super::TrainConfig;
 
+    /// Training starts from one network's weights: an ensemble file is
+    /// refused, naming it, and one of its members is taken.
+    #[test]
+    fn training_does_not_start_from_an_ensemble() {
+        use rewag_net::{Model, NetConfig};
+        let device = burn::tensor::Device::flex();
+        let dir = tempfile::tempdir().unwrap();
+        let one = |seed| Model::new(NetConfig::tiny(), &device, seed).unwrap();
+        let (single, pair) = (
+            dir.path().join("one.safetensors"),
+            dir.path().join("pair.safetensors"),
+        );
+        one(1).save(&single).unwrap();
+        Model::ensemble(vec![one(1), one(2)])
+            .unwrap()
+            .save(&pair)
+            .unwrap();
+        let net = NetConfig::tiny();
+        assert!(super::init_from(&single, &net, &device).is_ok());
+        let err = super::init_from(&pair, &net, &device)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("pair.safetensors is an ensemble of 2 networks"),
+            "{err}"
+        );
+    }
+
     #[test]
     fn cosine_learning_rate_by_hand() {
         let mut cfg = TrainConfig {
