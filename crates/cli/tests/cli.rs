@@ -250,25 +250,38 @@ fn eval_retrieval_says_which_grid_it_measured_on() {
     }
 }
 
-#[test]
-fn eval_retrieval_takes_its_views_along_drives_when_asked() {
-    let out = tempfile::tempdir().unwrap();
-    let o = rewag(&[
+/// `eval retrieval` of a few sunny views on a small city, with `more`.
+fn sunny_retrieval(
+    size_km: &str,
+    queries: &str,
+    out: &std::path::Path,
+    more: &[&str],
+) -> std::process::Output {
+    let mut args = vec![
         "eval",
         "retrieval",
-        "--retrieval-views",
-        "drives",
-        "--retrieval-style",
-        "grid",
         "--retrieval-size-km",
-        "0.6",
+        size_km,
         "--queries",
-        "4",
+        queries,
         "--condition",
         "sunny",
         "--out",
-        out.path().to_str().unwrap(),
-    ]);
+        out.to_str().unwrap(),
+    ];
+    args.extend(more);
+    rewag(&args)
+}
+
+#[test]
+fn eval_retrieval_takes_its_views_along_drives_when_asked() {
+    let out = tempfile::tempdir().unwrap();
+    let o = sunny_retrieval(
+        "0.6",
+        "4",
+        out.path(),
+        &["--retrieval-views", "drives", "--retrieval-style", "grid"],
+    );
     let text = stdout_of_success(&o);
     assert!(
         text.lines()
@@ -282,6 +295,30 @@ fn eval_retrieval_takes_its_views_along_drives_when_asked() {
         .filter(|l| l.starts_with("| pose-aware | sunny |") || l.starts_with("| no pose | sunny |"))
         .count();
     assert_eq!(rows, 2, "pose-aware and no pose, sunny: {text}");
+}
+
+#[test]
+fn eval_retrieval_measures_a_model_given_twice_once() {
+    let out = tempfile::tempdir().unwrap();
+    let shipped = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../models/synthetic-bins16-120m.safetensors"
+    );
+    let o = sunny_retrieval(
+        "0.3",
+        "3",
+        out.path(),
+        &["--model", shipped, "--nopose-model", shipped],
+    );
+    let text = stdout_of_success(&o);
+    assert!(
+        text.contains("not measured twice: no pose is the pose-aware model"),
+        "{text}"
+    );
+    let rows: Vec<&str> = text.lines().filter(|l| l.starts_with("| ")).collect();
+    // The header, then one model in one light.
+    assert_eq!(rows.len(), 2, "{text}");
+    assert!(rows[1].starts_with("| pose-aware | sunny |"), "{text}");
 }
 
 #[test]

@@ -38,13 +38,21 @@ pub(super) fn run(a: &EvalArgs, main: &Model, settings: &Settings) -> Result<()>
     // for (and then they must load).
     let nopose = model_or_default(&a.nopose_model, "synthetic-small-nopose.safetensors");
     let nopose = (a.nopose_model.is_some() || nopose.exists()).then_some(nopose);
+    // A comparison that is a model already in the table (the same
+    // weights, as `--nopose-model M` beside `--model M`) is said, not
+    // measured again.
+    let mut skipped = Vec::new();
     for (name, path) in [
         ("no pose", nopose),
         ("heading only", a.heading_model.clone()),
         ("no Fancy PCA", a.no_pca_model.clone()),
     ] {
         if let Some(p) = path {
-            models.push((name.to_string(), load_model(&p)?));
+            let model = load_model(&p)?;
+            match models.iter().find(|(_, m)| m.hash() == model.hash()) {
+                Some((same, _)) => skipped.push(format!("{name} is the {same} model")),
+                None => models.push((name.to_string(), model)),
+            }
         }
     }
     let top = rewag_train::eval::top_one_percent(grid.len());
@@ -75,6 +83,9 @@ pub(super) fn run(a: &EvalArgs, main: &Model, settings: &Settings) -> Result<()>
         a.retrieval_fov,
         n = a.retrieval_offsets
     );
+    if !skipped.is_empty() {
+        println!("not measured twice: {}", skipped.join("; "));
+    }
     println!(
         "| model | condition | recall@1 | recall@5 | recall@1% | hit rate | recall@1%, true tile centred on a road / not | offset span | tiles beaten | true tile in the bottom half: all / pose near its edge |"
     );
