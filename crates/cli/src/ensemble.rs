@@ -38,7 +38,7 @@ pub fn run(a: EnsembleArgs) -> Result<()> {
         "wrote {} ({} networks, descriptors of {} values, hash {}); its σ is not measured yet: \
          rewag calibrate --model {} --write",
         a.out.display(),
-        1 + ensemble.ensemble.len(),
+        ensemble.member_count(),
         ensemble.descriptor_len(),
         &ensemble.hash()[..12],
         a.out.display()

@@ -175,10 +175,15 @@ impl Model {
         std::iter::once(&self.net).chain(&self.ensemble)
     }
 
+    /// How many networks score a frame: 1, or an ensemble's members.
+    pub fn member_count(&self) -> usize {
+        1 + self.ensemble.len()
+    }
+
     /// The length of its tile descriptors: a network's
     /// [`NetConfig::descriptor_dim`], times the members of an ensemble.
     pub fn descriptor_len(&self) -> usize {
-        self.config.descriptor_dim() * (1 + self.ensemble.len())
+        self.config.descriptor_dim() * self.member_count()
     }
 
     /// Unit descriptors of satellite tiles of any size (resized to the
@@ -199,7 +204,7 @@ impl Model {
         });
         // Each member's rows, and each part's scale (its share of a unit row).
         let half = c.head_dim();
-        let members = 1 + self.ensemble.len();
+        let members = self.member_count();
         let parts = members * if c.mirror { 2 } else { 1 };
         let scale = 1.0 / (parts as f32).sqrt();
         let described: Vec<Vec<f32>> = self
@@ -494,7 +499,7 @@ impl Model {
     /// (the mean's spread is not a member's).
     pub fn ensemble(models: Vec<Model>) -> Result<Self, ModelError> {
         let bad = |why: String| ModelError::Ensemble { why };
-        let count: usize = models.iter().map(|m| 1 + m.ensemble.len()).sum();
+        let count: usize = models.iter().map(Model::member_count).sum();
         if !(2..=MAX_MEMBERS).contains(&count) {
             return Err(bad(format!(
                 "{count} networks; an ensemble has 2 to {MAX_MEMBERS}"
@@ -549,7 +554,7 @@ impl Model {
         t.metadata.insert(HASH_KEY.into(), hash);
         if !self.ensemble.is_empty() {
             t.metadata
-                .insert(MEMBERS_KEY.into(), (1 + self.ensemble.len()).to_string());
+                .insert(MEMBERS_KEY.into(), self.member_count().to_string());
         }
         if let Some(sigma) = self.similarity_sigma {
             t.metadata.insert(SIGMA_KEY.into(), sigma.to_string());

@@ -118,7 +118,7 @@ impl Model {
             return Err(PyValueError::new_err(format!(
                 "an ensemble of {} networks has no one ground descriptor: score with \
                  Model.similarity",
-                1 + m.ensemble.len()
+                m.member_count()
             )));
         }
         let g0 = py.detach(|| pose_basis(m, &image).g0);

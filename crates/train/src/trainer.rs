@@ -130,7 +130,7 @@ fn init_from(
             why: format!(
                 "{} is an ensemble of {} networks: training starts from one network's weights",
                 path.display(),
-                1 + model.ensemble.len()
+                model.member_count()
             ),
         }
         .into());
