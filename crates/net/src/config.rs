@@ -308,23 +308,14 @@ impl NetConfig {
         }
     }
 
-    /// The small CPU model: 128×128 tiles, 128×64 ground views.
+    /// The small CPU model: 128×128 tiles, 128×64 ground views, the rest
+    /// as [`Self::vigor`].
     pub fn small() -> Self {
         Self {
             backbone: Backbone::small(),
-            heads: 8,
-            pose: PoseEncoding::Full,
             sat_size: [128, 128],
             ground_size: [128, 64],
-            normalization: Normalization::ImageNet,
-            heading_bins: 0,
-            tile_sector_deg: 0.0,
-            ground_canvas_deg: 0.0,
-            mirror: false,
-            ground_crop: 0.0,
-            turn_blend: false,
-            ground_gamma: 0.0,
-            fov_input: false,
+            ..Self::vigor()
         }
     }
 
