@@ -113,6 +113,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
             log.flush();
             eprintln!("checkpoint at step {step}: {}", path.display())
         }
+        Event::Snapshot { step, path } => eprintln!("snapshot at step {step}: {}", path.display()),
         Event::Saved { path } => println!("saved {}", path.display()),
     })?;
     log.finish(&cfg.out)?;

@@ -196,6 +196,56 @@ fn a_mirrored_recipe_trains_the_plain_model_and_saves_it_mirrored() {
 }
 
 #[test]
+fn a_snapshot_is_the_file_a_run_ending_there_saves() {
+    // TINY has a constant learning rate: its first two epochs (30 steps)
+    // are the whole of a run of two epochs, so the 60-step run's snapshot
+    // at step 30 must be that run's file byte for byte — the average of
+    // the weights, the tiling and the usage (`mirror`) included. Adding
+    // snapshots to a recipe does not change what resumes it.
+    let dir = tempfile::tempdir().unwrap();
+    let with_mirror = |name: &str, edit: &dyn Fn(String) -> String| {
+        let cfg = config(dir.path(), name);
+        let text = std::fs::read_to_string(&cfg)
+            .unwrap()
+            .replace("[net]\n", "[net]\nmirror = true\n");
+        std::fs::write(&cfg, edit(text)).unwrap();
+        cfg
+    };
+    let long = with_mirror("long", &|t| format!("snapshots = [20, 30]\n{t}"));
+    let short = with_mirror("short", &|t| {
+        t.replace("trinomial_epochs = 2", "trinomial_epochs = 0")
+    });
+    for cfg in [&long, &short] {
+        let out = train(cfg).output().unwrap();
+        let log = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{log}");
+        if cfg == &long {
+            for step in [20, 30] {
+                let path = dir.path().join(format!("long.step-{step}.safetensors"));
+                assert!(
+                    log.contains(&format!("snapshot at step {step}: {}", path.display())),
+                    "{log}"
+                );
+            }
+        }
+    }
+    let read = |name: &str| std::fs::read(dir.path().join(name)).unwrap();
+    assert!(
+        read("long.step-30.safetensors") == read("short.safetensors"),
+        "the snapshot at step 30 differs from the file of the run that ends there"
+    );
+    assert!(read("long.step-20.safetensors") != read("long.step-30.safetensors"));
+    assert!(read("long.step-30.safetensors") != read("long.safetensors"));
+    let snapshot = rewag_net::Model::load(
+        &dir.path().join("long.step-20.safetensors"),
+        None,
+        &burn::tensor::Device::flex(),
+    )
+    .unwrap();
+    assert!(snapshot.config.mirror && snapshot.tiling.is_some());
+}
+
+#[test]
 fn bench_train_times_the_plain_step_of_a_mirrored_recipe() {
     // The shipped recipe says `mirror` and `turn_blend`: the step `bench
     // train` times is the one `train` takes, of the plain network.

@@ -138,6 +138,12 @@ pub struct TrainConfig {
     pub init: Option<PathBuf>,
     /// Checkpoint folder (default: `out` with the extension `.ckpt`).
     pub checkpoint: Option<PathBuf>,
+    /// Steps after which the model is also saved as a usable file, as the
+    /// final one is ([`Self::snapshot_path`]): for held-out recall against
+    /// training time from one run, or an ensemble of one run's snapshots.
+    /// Where a run is written, not what it does: not in the fingerprint.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub snapshots: Vec<usize>,
     /// Train on a VIGOR dataset instead of the synthetic cities (validation
     /// stays on the synthetic validation city; no pool mining).
     pub vigor: Option<VigorConfig>,
@@ -232,6 +238,7 @@ impl Default for TrainConfig {
             out: PathBuf::from("models/model.safetensors"),
             init: None,
             checkpoint: None,
+            snapshots: Vec::new(),
             vigor: None,
         }
     }
@@ -301,12 +308,21 @@ impl TrainConfig {
             .unwrap_or_else(|| self.out.with_extension("ckpt"))
     }
 
+    /// Where the snapshot after `step` goes: `out` with `.step-<step>`
+    /// before its extension.
+    pub fn snapshot_path(&self, step: usize) -> PathBuf {
+        let stem = self.out.file_stem().unwrap_or_default().to_string_lossy();
+        self.out
+            .with_file_name(format!("{stem}.step-{step}.safetensors"))
+    }
+
     /// A fingerprint of everything that shapes the run (not where it is
     /// written): a checkpoint resumes only the run that wrote it.
     pub fn fingerprint(&self) -> String {
         let mut c = self.clone();
         c.out = PathBuf::new();
         c.checkpoint = None;
+        c.snapshots = Vec::new();
         let text = serde_json::to_string(&c).expect("config serializes");
         let h = text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
             (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
@@ -321,6 +337,13 @@ impl TrainConfig {
             return Err(TrainError::Config(
                 "epoch_steps must be ≥ 1 and batch ≥ 2 (in-batch negatives)".into(),
             ));
+        }
+        let total = self.total_steps();
+        if let Some(s) = self.snapshots.iter().find(|&&s| s == 0 || s >= total) {
+            return Err(TrainError::Config(format!(
+                "snapshots: step {s} is not between 1 and {} (the run has {total} steps, and the last is saved as `out`)",
+                total.saturating_sub(1)
+            )));
         }
         for (field, lr) in [
             ("learning_rate", Some(self.learning_rate)),

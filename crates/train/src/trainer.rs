@@ -45,6 +45,11 @@ pub enum Event {
         step: usize,
         path: PathBuf,
     },
+    /// A usable model file after `step` (`TrainConfig::snapshots`).
+    Snapshot {
+        step: usize,
+        path: PathBuf,
+    },
     Saved {
         path: PathBuf,
     },
@@ -219,6 +224,7 @@ pub fn train(
     let tiling = cfg.check()?;
     let source = ExampleSource::open(cfg)?;
     let val = City::new(cfg.validation_city).map_err(|e| TrainError::Config(e.to_string()))?;
+    out_folder(cfg)?;
     let device = Device::flex().autodiff();
     let ckpt = cfg.checkpoint_dir();
     let fingerprint = cfg.fingerprint();
@@ -312,9 +318,48 @@ pub fn train(
                     path: ckpt.clone(),
                 });
             }
+            if cfg.snapshots.contains(&(step + 1)) {
+                let path = cfg.snapshot_path(step + 1);
+                let current = ema
+                    .as_ref()
+                    .map_or_else(|| inference_copy(&model), |e| e.model.clone());
+                as_saved(current, &source, tiling, &usage).save(&path)?;
+                report(Event::Snapshot {
+                    step: step + 1,
+                    path,
+                });
+            }
         }
         Ok(model)
     })?;
+    let trained = match ema {
+        Some(ema) => ema.model,
+        None => inference_copy(&model),
+    };
+    as_saved(trained, &source, tiling, &usage).save(&cfg.out)?;
+    report(Event::Saved {
+        path: cfg.out.clone(),
+    });
+    Ok(last)
+}
+
+/// The trained weights as a model file holds them: with the synthetic
+/// cities' tiling (VIGOR's tiles are its own) and used as the recipe says.
+fn as_saved(
+    mut trained: Model,
+    source: &ExampleSource,
+    tiling: Tiling,
+    usage: &rewag_net::NetConfig,
+) -> Model {
+    if matches!(source, ExampleSource::Cities(_)) {
+        trained.tiling = Some(tiling);
+    }
+    trained.config = trained.config.used_as(usage);
+    trained
+}
+
+/// Creates the folder `out` goes in, before the first step.
+fn out_folder(cfg: &TrainConfig) -> Result<(), TrainError> {
     if let Some(dir) = cfg.out.parent() {
         std::fs::create_dir_all(dir).map_err(|source| {
             rewag_net::ModelError::Weights(rewag_net::weights::WeightError::Io {
@@ -323,20 +368,7 @@ pub fn train(
             })
         })?;
     }
-    let mut trained = match ema {
-        Some(ema) => ema.model,
-        None => inference_copy(&model),
-    };
-    // The synthetic cities' tiles are the config's; VIGOR's are its own.
-    if matches!(source, ExampleSource::Cities(_)) {
-        trained.tiling = Some(tiling);
-    }
-    trained.config = trained.config.used_as(&usage);
-    trained.save(&cfg.out)?;
-    report(Event::Saved {
-        path: cfg.out.clone(),
-    });
-    Ok(last)
+    Ok(())
 }
 
 /// Steps rendered ahead of the one training.
@@ -545,6 +577,17 @@ mod tests {
         });
         let err = super::train(&cfg, false, |_| {}).unwrap_err().to_string();
         assert!(err.contains("orthophotos needs"), "{err}");
+        cfg.orthophotos = false;
+        cfg.vigor = None;
+        // The last step is saved as `out`; a snapshot is a step before it.
+        for bad in [0, cfg.total_steps()] {
+            cfg.snapshots = vec![100, bad];
+            let err = super::train(&cfg, false, |_| {}).unwrap_err().to_string();
+            assert!(
+                err.contains(&format!("snapshots: step {bad} is not between 1 and")),
+                "{bad}: {err}"
+            );
+        }
     }
 
     #[test]
