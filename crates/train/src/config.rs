@@ -67,6 +67,13 @@ pub struct TrainConfig {
     /// first step to this at the last along a half cosine; without, it is
     /// constant.
     pub final_learning_rate: Option<f64>,
+    /// With `final_learning_rate`: the half cosine runs this many times,
+    /// over equal parts of the run, each from `learning_rate` down (warm
+    /// restarts, SGDR; snapshot ensembles take each part's end). 1: once.
+    /// (Left out of the serialized config at 1, so that earlier
+    /// checkpoints keep their fingerprint.)
+    #[serde(skip_serializing_if = "is_one")]
+    pub learning_rate_cycles: usize,
     /// With a value d in (0, 1), the model validated and saved is an
     /// exponential moving average of the weights with decay d
     /// ([`crate::ema`]); without, the last step's weights. (Left out of the
@@ -185,6 +192,10 @@ fn is_torch_init(i: &ConvInit) -> bool {
     *i == ConvInit::Torch
 }
 
+fn is_one(n: &usize) -> bool {
+    *n == 1
+}
+
 fn is_default_smoothing(s: &f64) -> bool {
     *s == DEFAULT_SMOOTHING
 }
@@ -223,6 +234,7 @@ impl Default for TrainConfig {
             learning_rate: 1e-3,
             conv_init: ConvInit::Torch,
             final_learning_rate: None,
+            learning_rate_cycles: 1,
             ema_decay: None,
             epoch_steps: 200,
             triplet_epochs: 30,
@@ -266,8 +278,15 @@ impl TrainConfig {
         match self.final_learning_rate {
             None => self.learning_rate,
             Some(last) => {
-                let span = self.total_steps().saturating_sub(1).max(1) as f64;
-                let t = (step as f64 / span).min(1.0);
+                let cycle = (self.total_steps() / self.learning_rate_cycles.max(1)).max(1);
+                let (cycles_done, local) = (step / cycle, step % cycle);
+                // Past the last cycle's end (never in a run), its end.
+                let local = if cycles_done >= self.learning_rate_cycles.max(1) {
+                    cycle
+                } else {
+                    local
+                };
+                let t = (local as f64 / cycle.saturating_sub(1).max(1) as f64).min(1.0);
                 last + (self.learning_rate - last) * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
             }
         }
@@ -339,6 +358,15 @@ impl TrainConfig {
             ));
         }
         let total = self.total_steps();
+        let cycles = self.learning_rate_cycles;
+        if cycles == 0
+            || !total.is_multiple_of(cycles)
+            || (cycles > 1 && self.final_learning_rate.is_none())
+        {
+            return Err(TrainError::Config(format!(
+                "learning_rate_cycles = {cycles}: must be at least 1, divide the run's {total} steps, and above 1 needs final_learning_rate"
+            )));
+        }
         if let Some(s) = self.snapshots.iter().find(|&&s| s == 0 || s >= total) {
             return Err(TrainError::Config(format!(
                 "snapshots: step {s} is not between 1 and {} (the run has {total} steps, and the last is saved as `out`)",

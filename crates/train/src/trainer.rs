@@ -500,6 +500,46 @@ mod tests {
         assert!(close(cfg.learning_rate_at(6), 1e-5 + 0.99e-3 * 0.25)); // cos(2π/3) = −½
         assert!(close(cfg.learning_rate_at(9), 1e-5));
         assert!(close(cfg.learning_rate_at(20), 1e-5));
+        // Two cycles of 5 steps: t = (step mod 5) / 4, from the top again at 5.
+        cfg.learning_rate_cycles = 2;
+        for (step, want) in [
+            (0, 1e-3),
+            (2, 1e-5 + 0.99e-3 * 0.5),
+            (4, 1e-5),
+            (5, 1e-3),
+            (7, 1e-5 + 0.99e-3 * 0.5),
+            (9, 1e-5),
+            (20, 1e-5),
+        ] {
+            assert!(
+                close(cfg.learning_rate_at(step), want),
+                "step {step}: {}",
+                cfg.learning_rate_at(step)
+            );
+        }
+    }
+
+    #[test]
+    fn learning_rate_cycles_must_divide_the_run_and_anneal() {
+        let mut cfg = TrainConfig {
+            epoch_steps: 5,
+            triplet_epochs: 1,
+            trinomial_epochs: 1,
+            final_learning_rate: Some(1e-5),
+            ..TrainConfig::default()
+        };
+        for (cycles, annealed) in [(0, true), (3, true), (2, false)] {
+            cfg.learning_rate_cycles = cycles;
+            cfg.final_learning_rate = annealed.then_some(1e-5);
+            let err = cfg.check().unwrap_err().to_string();
+            assert!(
+                err.contains(&format!("learning_rate_cycles = {cycles}")),
+                "{err}"
+            );
+        }
+        cfg.learning_rate_cycles = 2;
+        cfg.final_learning_rate = Some(1e-5);
+        assert!(cfg.check().is_ok());
     }
 
     /// For each pool tile: whether road surface lies within `half` metres
