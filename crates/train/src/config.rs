@@ -278,15 +278,11 @@ impl TrainConfig {
         match self.final_learning_rate {
             None => self.learning_rate,
             Some(last) => {
-                let cycle = (self.total_steps() / self.learning_rate_cycles.max(1)).max(1);
-                let (cycles_done, local) = (step / cycle, step % cycle);
-                // Past the last cycle's end (never in a run), its end.
-                let local = if cycles_done >= self.learning_rate_cycles.max(1) {
-                    cycle
-                } else {
-                    local
-                };
-                let t = (local as f64 / cycle.saturating_sub(1).max(1) as f64).min(1.0);
+                let cycles = self.learning_rate_cycles.max(1);
+                let cycle = (self.total_steps() / cycles).max(1);
+                // A step past the run (never trained) keeps the last rate.
+                let local = step.min(cycle * cycles - 1) % cycle;
+                let t = local as f64 / cycle.saturating_sub(1).max(1) as f64;
                 last + (self.learning_rate - last) * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
             }
         }

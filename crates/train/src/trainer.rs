@@ -320,10 +320,7 @@ pub fn train(
             }
             if cfg.snapshots.contains(&(step + 1)) {
                 let path = cfg.snapshot_path(step + 1);
-                let current = ema
-                    .as_ref()
-                    .map_or_else(|| inference_copy(&model), |e| e.model.clone());
-                as_saved(current, &source, tiling, &usage).save(&path)?;
+                as_saved(&model, ema.as_ref(), &source, tiling, &usage).save(&path)?;
                 report(Event::Snapshot {
                     step: step + 1,
                     path,
@@ -332,25 +329,25 @@ pub fn train(
         }
         Ok(model)
     })?;
-    let trained = match ema {
-        Some(ema) => ema.model,
-        None => inference_copy(&model),
-    };
-    as_saved(trained, &source, tiling, &usage).save(&cfg.out)?;
+    as_saved(&model, ema.as_ref(), &source, tiling, &usage).save(&cfg.out)?;
     report(Event::Saved {
         path: cfg.out.clone(),
     });
     Ok(last)
 }
 
-/// The trained weights as a model file holds them: with the synthetic
-/// cities' tiling (VIGOR's tiles are its own) and used as the recipe says.
+/// The trained weights as a model file holds them: the average when the
+/// recipe keeps one, else the current weights off the tape; with the
+/// synthetic cities' tiling (VIGOR's tiles are its own) and used as the
+/// recipe says.
 fn as_saved(
-    mut trained: Model,
+    model: &Model,
+    ema: Option<&Ema>,
     source: &ExampleSource,
     tiling: Tiling,
     usage: &rewag_net::NetConfig,
 ) -> Model {
+    let mut trained = ema.map_or_else(|| inference_copy(model), |e| e.model.clone());
     if matches!(source, ExampleSource::Cities(_)) {
         trained.tiling = Some(tiling);
     }

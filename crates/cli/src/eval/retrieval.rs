@@ -49,7 +49,8 @@ pub(super) fn run(a: &EvalArgs, main: &Model, settings: &Settings) -> Result<()>
     ] {
         if let Some(p) = path {
             let model = load_model(&p)?;
-            match models.iter().find(|(_, m)| m.hash() == model.hash()) {
+            let hash = model.hash();
+            match models.iter().find(|(_, m)| m.hash() == hash) {
                 Some((same, _)) => skipped.push(format!("{name} is the {same} model")),
                 None => models.push((name.to_string(), model)),
             }
