@@ -1,5 +1,5 @@
 //! Training the pose-aware Siamese network (`DESIGN.md` §5): a recipe
-//! ([`config`]), examples drawn from the synthetic city ([`pairs`]), the soft-margin triplet and
+//! ([`config`]), examples drawn from the synthetic city ([`pairs`]) or a VIGOR dataset ([`vigor`]), the soft-margin triplet and
 //! trinomial losses ([`loss`]), Fancy PCA colour augmentation
 //! ([`fancy_pca`]) and one optimization step ([`step`]).
 
@@ -16,3 +16,4 @@ mod plan;
 pub mod sampling;
 pub mod step;
 pub mod trainer;
+pub mod vigor;

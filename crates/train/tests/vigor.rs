@@ -7,8 +7,9 @@ use rand_pcg::Pcg64Mcg;
 use rewag_data::vigor::{Protocol, Vigor};
 use rewag_net::NetConfig;
 use rewag_train::config::{TrainConfig, VigorConfig};
-use rewag_train::pairs::{PairConfig, VigorExamples};
+use rewag_train::pairs::PairConfig;
 use rewag_train::trainer::{train, Event};
+use rewag_train::vigor::VigorExamples;
 use rewag_world::export::{self, VigorOptions};
 use rewag_world::{City, CityConfig, DriveConfig, Style};
 
