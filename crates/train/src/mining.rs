@@ -237,8 +237,8 @@ fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 mod tests {
     use super::Pool;
     use crate::config::TrainConfig;
+    use crate::sampling::ExampleSource;
     use crate::sampling::{seeded, StepInput};
-    use crate::trainer::ExampleSource;
     use burn::tensor::Tensor;
     use rand::Rng;
 

@@ -1,18 +1,78 @@
-//! The examples of each step, a function of the configuration and the step
-//! alone (each example has its own generator), so that a batch is the same
+//! Where examples come from ([`ExampleSource`]: the synthetic training
+//! cities or a VIGOR dataset) and the examples of each step, a function of
+//! the configuration and the step alone (each example has its own generator), so that a batch is the same
 //! for any number of threads, after any resume, and whether it was rendered
 //! ahead on a worker thread ([`Prefetch`]) or on the spot.
 
 use crate::config::TrainConfig;
 use crate::pairs::{anywhere_tile, example, example_at, road_position, road_position_near};
 use crate::pairs::{AnywhereTile, Example, ExampleTiles};
-use crate::trainer::{ExampleSource, TrainError};
+use crate::trainer::TrainError;
+use crate::vigor::VigorExamples;
 use image::RgbImage;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rayon::prelude::*;
+use rewag_world::{City, CityConfig, Condition, Style};
 use std::sync::mpsc::{sync_channel, Receiver};
 use std::time::Instant;
+
+/// Where training examples come from.
+pub enum ExampleSource {
+    Cities(Vec<City>),
+    Vigor(VigorExamples),
+}
+
+impl ExampleSource {
+    pub fn open(cfg: &TrainConfig) -> Result<Self, TrainError> {
+        Ok(match &cfg.vigor {
+            None => {
+                let mut cities = training_cities(cfg)?;
+                if cfg.orthophotos {
+                    use rayon::prelude::*;
+                    let (side, px) = (cfg.pairs.tile_side, cfg.pairs.tile_px);
+                    cities
+                        .par_iter_mut()
+                        .for_each(|c| c.keep_orthophoto(side, px, Condition::Sunny));
+                }
+                Self::Cities(cities)
+            }
+            Some(v) => {
+                let cities: Vec<&str> = v.cities.iter().map(String::as_str).collect();
+                let protocol = if v.cross_area {
+                    rewag_data::vigor::Protocol::CrossArea
+                } else {
+                    rewag_data::vigor::Protocol::SameArea
+                };
+                Self::Vigor(VigorExamples::open(
+                    rewag_data::vigor::Vigor::new(&v.root, v.corrected),
+                    protocol,
+                    &cities,
+                )?)
+            }
+        })
+    }
+}
+
+/// The training cities: `cfg.city` and the next seeds, alternating style.
+pub fn training_cities(cfg: &TrainConfig) -> Result<Vec<City>, TrainError> {
+    (0..cfg.cities.max(1) as u64)
+        .map(|k| {
+            let flip = if cfg.city.style == Style::Grid {
+                Style::Organic
+            } else {
+                Style::Grid
+            };
+            let style = if k % 2 == 0 { cfg.city.style } else { flip };
+            City::new(CityConfig {
+                seed: cfg.city.seed + k,
+                style,
+                ..cfg.city
+            })
+            .map_err(|e| TrainError::Config(e.to_string()))
+        })
+        .collect()
+}
 
 /// What step `step` trains on before mining: its examples (with the index
 /// of their city) and its anywhere tiles.

@@ -10,16 +10,15 @@ use crate::eval::{recall, tile_descriptors, Recall};
 use crate::loss::Temperature;
 use crate::mining::Pool;
 use crate::pairs::Example;
-use crate::sampling::{batch_digest, seeded, Prefetch, StepInput};
+use crate::sampling::{batch_digest, seeded, ExampleSource, Prefetch, StepInput};
 use crate::step::{ground_pass, optimize, StepTimes};
-use crate::vigor::VigorExamples;
 use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use rewag_geo::{Enu, SearchArea, TileGrid, Tiling};
 use rewag_net::Model;
-use rewag_world::{City, CityConfig, Condition, Style};
+use rewag_world::{City, Condition};
 use std::path::{Path, PathBuf};
 
 /// What the loop reports as it goes.
@@ -66,43 +65,6 @@ pub enum TrainError {
     Checkpoint(#[from] CheckpointError),
     #[error(transparent)]
     Data(#[from] rewag_data::DataError),
-}
-
-/// Where training examples come from.
-pub enum ExampleSource {
-    Cities(Vec<City>),
-    Vigor(VigorExamples),
-}
-
-impl ExampleSource {
-    pub fn open(cfg: &TrainConfig) -> Result<Self, TrainError> {
-        Ok(match &cfg.vigor {
-            None => {
-                let mut cities = training_cities(cfg)?;
-                if cfg.orthophotos {
-                    use rayon::prelude::*;
-                    let (side, px) = (cfg.pairs.tile_side, cfg.pairs.tile_px);
-                    cities
-                        .par_iter_mut()
-                        .for_each(|c| c.keep_orthophoto(side, px, Condition::Sunny));
-                }
-                Self::Cities(cities)
-            }
-            Some(v) => {
-                let cities: Vec<&str> = v.cities.iter().map(String::as_str).collect();
-                let protocol = if v.cross_area {
-                    rewag_data::vigor::Protocol::CrossArea
-                } else {
-                    rewag_data::vigor::Protocol::SameArea
-                };
-                Self::Vigor(VigorExamples::open(
-                    rewag_data::vigor::Vigor::new(&v.root, v.corrected),
-                    protocol,
-                    &cities,
-                )?)
-            }
-        })
-    }
 }
 
 /// A square validation grid of `side` metres centred in the city.
@@ -187,26 +149,6 @@ fn validate(model: &Model, cfg: &TrainConfig, val: &City) -> Recall {
         crate::eval::ISSUE_OFFSETS,
         &mut rng,
     )
-}
-
-/// The training cities: `cfg.city` and the next seeds, alternating style.
-pub fn training_cities(cfg: &TrainConfig) -> Result<Vec<City>, TrainError> {
-    (0..cfg.cities.max(1) as u64)
-        .map(|k| {
-            let flip = if cfg.city.style == Style::Grid {
-                Style::Organic
-            } else {
-                Style::Grid
-            };
-            let style = if k % 2 == 0 { cfg.city.style } else { flip };
-            City::new(CityConfig {
-                seed: cfg.city.seed + k,
-                style,
-                ..cfg.city
-            })
-            .map_err(|e| TrainError::Config(e.to_string()))
-        })
-        .collect()
 }
 
 /// Trains (resuming from the checkpoint when `resume` and one exists) and
@@ -543,7 +485,7 @@ mod tests {
     /// For each pool tile: whether road surface lies within `half` metres
     /// (either axis) of its centre, probed every 2 m (roads are wider).
     fn pool_near_roads(cfg: &TrainConfig, half: f64) -> Vec<bool> {
-        let cities = super::training_cities(cfg).unwrap();
+        let cities = crate::sampling::training_cities(cfg).unwrap();
         let model = rewag_net::Model::new(
             rewag_net::NetConfig::tiny(),
             &burn::tensor::Device::flex(),

@@ -12,9 +12,9 @@ use rewag_train::config::TrainConfig;
 use rewag_train::pairs::{
     example_at, on_road, tile, AnywhereTile, Example, ExampleTiles, PairConfig,
 };
+use rewag_train::sampling::ExampleSource;
 use rewag_train::sampling::{anywhere_at, batch_at};
 use rewag_train::step::{scores, Negatives};
-use rewag_train::trainer::ExampleSource;
 use rewag_world::{City, CityConfig, Style};
 
 fn city() -> City {

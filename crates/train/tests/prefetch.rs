@@ -4,8 +4,8 @@
 
 use rewag_train::config::TrainConfig;
 use rewag_train::pairs::PairConfig;
+use rewag_train::sampling::ExampleSource;
 use rewag_train::sampling::{batch_digest, Prefetch, StepInput};
-use rewag_train::trainer::ExampleSource;
 use rewag_world::{CityConfig, Style};
 
 /// FNV-1a over the examples' poses and every pixel of their images.

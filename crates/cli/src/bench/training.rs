@@ -14,9 +14,10 @@ use rewag_net::Model;
 use rewag_train::config::TrainConfig;
 use rewag_train::loss::Temperature;
 use rewag_train::mining::Pool;
+use rewag_train::sampling::ExampleSource;
 use rewag_train::sampling::StepInput;
 use rewag_train::step::{forward_flops, StepTimes};
-use rewag_train::trainer::{inference_copy, optimizer, train_step, ExampleSource};
+use rewag_train::trainer::{inference_copy, optimizer, train_step};
 use std::path::PathBuf;
 use std::time::Instant;
 
