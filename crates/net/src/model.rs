@@ -8,7 +8,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rewag_geo::Tiling;
 
 mod file;
-use file::{MEMBERS_KEY, SIGMA_KEY, TILE_SIDE_KEY, TILE_STRIDE_KEY};
+use file::{CONFIG_KEY, MEMBERS_KEY, SIGMA_KEY, TILE_SIDE_KEY, TILE_STRIDE_KEY};
 
 /// The two branches (weights not shared, as in VIGOR/SAFA).
 #[derive(Module, Debug)]
@@ -53,9 +53,9 @@ pub enum ModelError {
     Config(String),
     #[error(transparent)]
     Weights(#[from] WeightError),
-    #[error("{path}: not a rewag model file (no `rewag.config` in its metadata)")]
+    #[error("{path}: not a rewag model file (no `{CONFIG_KEY}` in its metadata)")]
     NotAModel { path: String },
-    #[error("{path}: `rewag.config` does not parse: {why}")]
+    #[error("{path}: `{CONFIG_KEY}` does not parse: {why}")]
     BadConfig { path: String, why: String },
     #[error("{path}: the file's architecture differs from the one asked for:\n  file:  {file}\n  asked: {asked}")]
     Mismatch {

@@ -29,7 +29,6 @@ impl ExampleSource {
             None => {
                 let mut cities = training_cities(cfg)?;
                 if cfg.orthophotos {
-                    use rayon::prelude::*;
                     let (side, px) = (cfg.pairs.tile_side, cfg.pairs.tile_px);
                     cities
                         .par_iter_mut()

@@ -11,7 +11,7 @@ use rewag_geo::Tiling;
 use std::path::Path;
 
 pub(super) const CONFIG_KEY: &str = "rewag.config";
-pub(super) const HASH_KEY: &str = "rewag.hash";
+const HASH_KEY: &str = "rewag.hash";
 pub(super) const SIGMA_KEY: &str = "rewag.similarity_sigma";
 pub(super) const TILE_SIDE_KEY: &str = "rewag.tile_side";
 pub(super) const TILE_STRIDE_KEY: &str = "rewag.tile_stride";
